@@ -1,0 +1,273 @@
+"""``arthoi-bench`` command line: run, eval, report, ls, synth.
+
+Heavy modules are imported inside the commands so that ``--help`` and ``ls`` stay fast.
+User errors print one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from arthoi_bench import registry
+from arthoi_bench.api.errors import ArthoiError, UserError
+from arthoi_bench.api.method import suggest
+from arthoi_bench.paths import resolve_data_root
+from arthoi_bench.units import to_display
+
+PROG = "arthoi-bench"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error message and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser (documented options for every subcommand)."""
+    parser = _Parser(
+        prog=PROG,
+        description="ArtHOI: articulated human-object interaction from monocular video, and its benchmark.",
+        epilog="Conventions: docs/conventions.md. Plugins: docs/plugins.md. Data formats: docs/datasets.md.",
+    )
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a method on a dataset, store results, score them",
+                         description="Run a method on a dataset into runs/<dataset>/<method>/<ablation>/<run-id>/. "
+                         "A rerun with the same config resumes and skips finished samples.")
+    run.add_argument("--method", "-m", required=True, help="method name (see `arthoi-bench ls methods`)")
+    run.add_argument("--ablation", "-a", default=None,
+                     help="named variant of the method (see `arthoi-bench ls ablations`); default: full/first")
+    run.add_argument("--dataset", "-d", required=True, help="dataset name (see `arthoi-bench ls datasets`)")
+    run.add_argument("--samples", "-n", default=None,
+                     help="a number N (the first N samples) or comma-separated sample ids; default: all")
+    run.add_argument("--seed", type=int, default=0, help="seed of the method's randomness (default 0)")
+    run.add_argument("--data-seed", type=int, default=None,
+                     help="seed of a synthetic dataset's set (default: the dataset's default set)")
+    run.add_argument("--data-root", default=None, help="data root (default: $ARTHOI_DATA, else ~/.cache/arthoi-bench/data)")
+    run.add_argument("--out", default="runs", help="runs root folder (default: ./runs)")
+    run.add_argument("--run-id", default=None, help="run folder name (default: cfg-<hash of the config>)")
+    run.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a method config field (repeatable; see `arthoi-bench ls options --method M`)")
+    run.add_argument("--metrics", default=None, help="comma-separated metric names (default: all registered)")
+    run.add_argument("--no-eval", action="store_true", help="store results only; score later with `eval`")
+
+    ev = sub.add_parser("eval", help="(re)score the results of a run folder",
+                        description="Compute metrics for a run folder's stored results and write scores.json.")
+    ev.add_argument("run_dir", help="a run folder (runs/<dataset>/<method>/<ablation>/<run-id>)")
+    ev.add_argument("--metrics", default=None, help="comma-separated metric names (default: all registered)")
+    ev.add_argument("--data-root", default=None, help="data root (default: $ARTHOI_DATA, else the one the run used)")
+
+    rep = sub.add_parser("report", help="build the paper's tables from run folders",
+                         description="Build tables (Markdown, LaTeX booktabs, CSV) and plots from run folders; "
+                         "paper numbers appear as rows labelled 'reported in paper'.")
+    rep.add_argument("run_dirs", nargs="*", default=["runs"], help="run folders or folders holding them (default: runs)")
+    rep.add_argument("--format", choices=("md", "latex", "csv"), default="md", help="format printed to stdout")
+    rep.add_argument("--out", default=None, help="folder for the table files and plots (default: <first run root>/report)")
+
+    ls = sub.add_parser("ls", help="list methods, ablations, datasets, metrics or a method's options")
+    ls.add_argument("what", choices=("methods", "ablations", "datasets", "metrics", "options"))
+    ls.add_argument("--method", "-m", default=None, help="restrict ablations/options to one method")
+
+    synth = sub.add_parser("synth", help="generate a synthetic dataset on disk",
+                           description="Generate (or reuse the cached) set of a synthetic dataset: "
+                           "`arthoi-bench synth -d D --out DIR` then `ARTHOI_DATA=DIR arthoi-bench run -d D ...`.")
+    synth.add_argument("--dataset", "-d", required=True, help="synthetic dataset name")
+    synth.add_argument("--seed", type=int, default=None, help="set seed (default: the default set)")
+    synth.add_argument("--out", default=None, help="data root to write into (default: $ARTHOI_DATA or the user cache)")
+    synth.add_argument("--force", action="store_true", help="regenerate even when a valid cached set exists")
+    return parser
+
+
+def _parse_options(pairs: Sequence[str]) -> dict[str, str]:
+    options = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise UserError(f"option '{pair}' is not of the form key=value")
+        options[key.strip()] = value.strip()
+    return options
+
+
+def _select_samples(all_ids: list[str], selection: str | None) -> list[str]:
+    if selection is None:
+        return all_ids
+    if selection.isdigit():
+        count = int(selection)
+        if count < 1:
+            raise UserError("--samples must be a positive number or a list of ids")
+        return all_ids[:count]
+    chosen = [s.strip() for s in selection.split(",") if s.strip()]
+    for sample_id in chosen:
+        if sample_id not in all_ids:
+            raise UserError(f"unknown sample '{sample_id}'{suggest(sample_id, all_ids)}")
+    return chosen
+
+
+def _metric_specs(selection: str | None):
+    names = registry.names("metrics") if selection is None else [n.strip() for n in selection.split(",") if n.strip()]
+    return [registry.get_metric(name) for name in names]
+
+
+def _open_dataset(name: str, data_root: Path, seed: int | None, generate: bool, show_progress: bool):
+    spec = registry.get_dataset(name)
+    seed = spec.default_seed if seed is None else seed
+    if spec.synthetic and generate:
+        spec.generate(data_root, seed, show_progress=show_progress)
+    return spec.open(data_root, seed)
+
+
+def _print_scores(scores: dict) -> None:
+    for key, entry in scores["metrics"].items():
+        if entry["status"] != "ok":
+            print(f"  {key:24s} n/a ({entry['reason']})")
+            continue
+        shown = []
+        for name, value in entry["values"].items():
+            shown_value, unit = to_display(value, entry["unit"])
+            shown.append(f"{name} {shown_value:.3f}" if shown_value is not None else f"{name} n/a")
+        print(f"  {key:24s} [{to_display(0.0, entry['unit'])[1]}] " + ", ".join(shown) + f"  (n={entry['n_ok']})")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``arthoi-bench run``."""
+    from arthoi_bench.runner import evaluate_run, run_method
+    from arthoi_bench.store import open_run
+
+    spec = registry.get_method(args.method)
+    ablation = args.ablation or spec.default_ablation
+    config = spec.resolve_config(ablation, _parse_options(args.option))
+    metrics = [] if args.no_eval else _metric_specs(args.metrics)
+    data_root = resolve_data_root(args.data_root)
+    show = not args.quiet
+    dataset = _open_dataset(args.dataset, data_root, args.data_seed, generate=True, show_progress=show)
+    sample_ids = _select_samples(dataset.ids(), args.samples)
+    identity = {
+        "method": spec.name,
+        "ablation": ablation,
+        "config": dataclasses.asdict(config),
+        "seed": args.seed,
+        "dataset": dataset.fingerprint(),
+        "uses_ground_truth": list(spec.uses_ground_truth),
+    }
+    run = open_run(Path(args.out), identity, {"data_root": str(data_root), "method_kind": spec.kind}, args.run_id)
+    start = time.perf_counter()
+    computed = run_method(spec, ablation, config, dataset, sample_ids, args.seed, run, show_progress=show)
+    skipped = len(sample_ids) - len(computed)
+    print(f"{spec.name}/{ablation} on {dataset.name}: {len(computed)} samples run, {skipped} already done "
+          f"({time.perf_counter() - start:.1f} s) -> {run.path}")
+    if metrics:
+        scores = evaluate_run(run, dataset, metrics, sample_ids, show_progress=show)
+        _print_scores(scores)
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """``arthoi-bench eval``."""
+    from arthoi_bench.runner import evaluate_run
+    from arthoi_bench.store import RunDir
+
+    run = RunDir(Path(args.run_dir))
+    config = run.read_config()
+    identity = config["identity"]
+    data_root = resolve_data_root(args.data_root) if (args.data_root or _env_data_root()) else Path(config["data_root"])
+    dataset = _open_dataset(identity["dataset"]["name"], data_root, identity["dataset"].get("seed"), False, not args.quiet)
+    if dataset.fingerprint() != identity["dataset"]:
+        raise UserError(f"{run.path}: the dataset at {dataset.root} differs from the one this run used "
+                        f"({dataset.fingerprint()} vs {identity['dataset']})")
+    scores = evaluate_run(run, dataset, _metric_specs(args.metrics), show_progress=not args.quiet)
+    print(f"scored {scores['run']['n_samples']} samples -> {run.scores_path}")
+    _print_scores(scores)
+    return 0
+
+
+def _env_data_root() -> str | None:
+    import os
+
+    from arthoi_bench.paths import DATA_ENV
+
+    return os.environ.get(DATA_ENV)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``arthoi-bench report``."""
+    from arthoi_bench.reports.articulation import build_report
+    from arthoi_bench.store import find_runs
+
+    runs = find_runs([Path(p) for p in args.run_dirs])
+    if not runs:
+        raise UserError(f"no run folders (with scores.json) under {', '.join(args.run_dirs)}")
+    out = Path(args.out) if args.out else Path(args.run_dirs[0]) / "report"
+    texts = build_report([r.path for r in runs], out)
+    print(texts[args.format])
+    print(f"\n(wrote tables and plots to {out})", file=sys.stderr)
+    return 0
+
+
+def cmd_ls(args: argparse.Namespace) -> int:
+    """``arthoi-bench ls``."""
+    if args.what in ("ablations", "options"):
+        names = [args.method] if args.method else registry.names("methods")
+        for name in names:
+            spec = registry.get_method(name)
+            print(f"{spec.name}:")
+            if args.what == "ablations":
+                for ablation, info in spec.ablations.items():
+                    overrides = ", ".join(f"{k}={v}" for k, v in info.overrides.items()) or "-"
+                    print(f"  {ablation:12s} {info.description}  [{overrides}]")
+            else:
+                for field_name, default, help_text in spec.options_help():
+                    print(f"  {field_name:24s} default {default:10s} {help_text}")
+        return 0
+    kind = args.what
+    for name in registry.names(kind):
+        spec = registry.get(kind, name)
+        mark = ""
+        if kind == "methods" and spec.uses_ground_truth:
+            mark = f"  [uses GT: {', '.join(spec.uses_ground_truth)}]"
+        if kind == "metrics":
+            mark = f"  [{spec.unit}, {'higher' if spec.higher_is_better else 'lower'} is better, v{spec.version}]"
+        print(f"{name:18s} {spec.description}{mark}")
+    return 0
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    """``arthoi-bench synth``."""
+    spec = registry.get_dataset(args.dataset)
+    if not spec.synthetic:
+        raise UserError(f"dataset '{spec.name}' is not synthetic; it cannot be generated")
+    root = resolve_data_root(args.out)
+    seed = spec.default_seed if args.seed is None else args.seed
+    start = time.perf_counter()
+    path = spec.generate(root, seed, show_progress=not args.quiet, force=args.force)
+    dataset = spec.open(root, seed)
+    print(f"{spec.name} (seed {seed}): {len(dataset.ids())} samples at {path} ({time.perf_counter() - start:.1f} s)")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "eval": cmd_eval, "report": cmd_report, "ls": cmd_ls, "synth": cmd_synth}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``arthoi-bench`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ArthoiError as exc:
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; finished samples are kept, rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Geometry helpers shared by datasets, methods and metrics (numpy only)."""

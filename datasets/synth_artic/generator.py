@@ -1,0 +1,316 @@
+"""Seeded generator of monocular videos of articulated objects with ground truth (synth-artic).
+
+Each sample: one asset (real MJCF assets from Meta-World and the Gymnasium-Robotics kitchen, or a
+procedural one) standing on a textured floor, a fixed camera on the side from which the moving parts
+stay visible, and each moving part opening with an eased profile (ease-in/out, sometimes pausing
+half-way; the two doors of a two-door cabinet start at different times). Surfaces carry a band-limited
+procedural texture in part-local coordinates, so it moves with the part and a point tracker can
+follow it. Frames are ray cast (Embree) with 2×2 supersampling.
+
+Everything random is drawn from ``np.random.default_rng([seed, sample_index])``: the same seed gives
+the same set, other seeds give other, equally valid sets (other cameras, profiles, colours, textures
+and procedural dimensions).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
+from arthoi_bench.fileio import atomic_write_json
+
+GENERATOR_VERSION = "1"
+
+#: The default set: every real asset and every procedural kind once (12 samples).
+DEFAULT_ASSETS: tuple[str, ...] = (
+    "metaworld-door", "metaworld-drawer", "metaworld-laptop",
+    "kitchen-microwave", "kitchen-hingecabinet", "kitchen-slidecabinet",
+    "proc-cabinet", "proc-fridge", "proc-drawer", "proc-microwave", "proc-laptop", "proc-two_door_cabinet",
+)
+
+PROMPTS = {
+    "door": "A door swings open.",
+    "drawer": "A drawer slides open.",
+    "laptop": "A laptop lid opens.",
+    "microwave": "A microwave door opens.",
+    "fridge": "A fridge door opens.",
+    "cabinet": "A cabinet door opens.",
+    "two_door_cabinet": "Both doors of a cabinet open.",
+    "slide_cabinet": "A sliding cabinet door opens.",
+}
+
+MAX_REVOLUTE_OPENING = np.deg2rad(100.0)  # beyond this a door leaf turns edge-on to most cameras
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Generation settings (part of the set's identity: stored in the manifest)."""
+
+    width: int = 192
+    height: int = 144
+    fps: float = 30.0
+    min_frames: int = 60
+    max_frames: int = 120
+    supersample: int = 2
+    n_points: int = 20000
+    assets: tuple[str, ...] = DEFAULT_ASSETS
+
+
+def opening_profile(n_frames: int, rng: np.random.Generator, delay: int = 0) -> np.ndarray:
+    """A natural opening profile in [0, 1]: a still start, eased motion, maybe a pause, a still end.
+
+    Args:
+        n_frames: T.
+        rng: randomness source.
+        delay: extra still frames at the start (staggers several parts).
+
+    Returns:
+        (T,) monotone non-decreasing, 0 at t = 0 and 1 at the end.
+    """
+    start = int(rng.integers(4, 12)) + delay
+    end = int(rng.integers(3, 10))
+    pause = int(rng.integers(6, 16)) if rng.random() < 0.4 else 0
+    moving = max(n_frames - start - end - pause, 8)
+    ease = lambda x: 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0))  # noqa: E731 - zero-velocity ends
+    t = np.arange(n_frames, dtype=np.float64)
+    if pause == 0:
+        return ease((t - start) / moving)
+    level = float(rng.uniform(0.35, 0.65))
+    first = max(int(round(moving * level)), 3)
+    second_start = start + first + pause
+    profile = level * ease((t - start) / first)
+    return np.where(t < second_start, profile, level + (1.0 - level) * ease((t - second_start) / (moving - first)))
+
+
+def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: SynthConfig):
+    """Pick a camera that keeps the whole motion in view and the moving parts visible.
+
+    The azimuth is turned towards the free edge of a vertical-hinged door (so its inner face is seen,
+    not its edge) and the camera is raised for drawers and lids.
+    """
+    from arthoi_bench.render.raycast import PinholeCamera, intrinsics_from_fov, look_at
+
+    corners = []
+    for k, part in enumerate(asset.parts):
+        for q in (openings[k].min(), openings[k].max(), openings[k][len(openings[k]) // 2]):
+            corners.append(asset.posed_mesh(k, q).bounds)
+    corners = np.concatenate(corners)
+    low, high = corners.min(0), corners.max(0)
+    centre = 0.5 * (low + high)
+    radius = 0.5 * np.linalg.norm(high - low)
+    first = asset.parts[1]
+    if first.joint_type == "revolute" and abs(first.axis[2]) > 0.9 and asset.num_moving == 1:
+        side = np.sign(first.mesh.centroid[0] - first.pivot[0]) or 1.0
+        azimuth = side * rng.uniform(np.deg2rad(20), np.deg2rad(40))
+        elevation = rng.uniform(np.deg2rad(12), np.deg2rad(32))
+    else:
+        azimuth = rng.choice([-1.0, 1.0]) * rng.uniform(np.deg2rad(5), np.deg2rad(30))
+        elevation = rng.uniform(np.deg2rad(20), np.deg2rad(40))
+    fov_x = rng.uniform(np.deg2rad(45), np.deg2rad(60))
+    fov_y = 2 * np.arctan(np.tan(fov_x / 2) * config.height / config.width)
+    distance = radius / np.sin(min(fov_x, fov_y) / 2) * rng.uniform(0.75, 0.9)
+    # front is -y after placement; turn it by the azimuth about z.
+    direction = np.array([np.sin(azimuth) * np.cos(elevation), -np.cos(azimuth) * np.cos(elevation), np.sin(elevation)])
+    eye = centre + distance * direction
+    K = intrinsics_from_fov(config.width, config.height, fov_x)
+    return PinholeCamera(K, look_at(eye, centre), config.width, config.height), centre, distance
+
+
+def build_sample(
+    index: int, asset_name: str, seed: int, config: SynthConfig, render_threads: int | None = None
+) -> dict[str, Any]:
+    """Draw and render one sample; returns the arrays and metadata :func:`write_sample` stores."""
+    from arthoi_bench.datasets.synth_artic.assets import load_asset
+    from arthoi_bench.render.raycast import RenderPart, SceneRenderer
+    from arthoi_bench.render.texture import ProceduralTexture
+    import trimesh
+
+    rng = np.random.default_rng([seed, index])
+    asset = load_asset(asset_name, rng=np.random.default_rng([seed, index, 1]))
+    n_frames = int(rng.integers(config.min_frames, config.max_frames + 1))
+    n_parts = len(asset.parts)
+    openings = np.zeros((n_parts, n_frames))
+    for k in range(1, n_parts):
+        part = asset.parts[k]
+        limit = min(part.open_range, MAX_REVOLUTE_OPENING) if part.joint_type == "revolute" else part.open_range
+        final = limit * rng.uniform(0.55, 0.9)
+        delay = int(rng.integers(0, n_frames // 4)) if k > 1 else 0
+        openings[k] = final * opening_profile(n_frames, rng, delay=delay)
+    camera, centre, distance = _camera_for(asset, openings, rng, config)
+    metres_per_pixel = distance / camera.K[0, 0]
+
+    # Canonical = frame 0. Part transforms map canonical points to world at t.
+    closed2canonical = [asset.part_transform(k, openings[k, 0]) for k in range(n_parts)]
+    canonical_meshes = [asset.posed_mesh(k, openings[k, 0]) for k in range(n_parts)]
+    transforms = np.stack([
+        np.stack([asset.part_transform(k, openings[k, t]) @ np.linalg.inv(closed2canonical[k]) for t in range(n_frames)])
+        for k in range(n_parts)
+    ])
+    # Finest texture wave ≈ 4 pixels at the object's distance: sharp enough to track, no aliasing.
+    textures = []
+    for part in asset.parts:
+        base = np.clip(0.28 + 0.5 * np.clip(part.base_color, 0, 1) + rng.uniform(-0.06, 0.06, 3), 0.2, 0.8)
+        textures.append(ProceduralTexture(seed=int(rng.integers(2**31)), base_color=base,
+                                          feature_scale=max(5.5 * metres_per_pixel, 0.01)))
+    floor = trimesh.creation.box(extents=[8.0, 8.0, 0.02])
+    floor.apply_translation([centre[0], centre[1], -0.01])
+    floor_color = rng.uniform(0.35, 0.55) * np.ones(3) + rng.uniform(-0.03, 0.03, 3)
+    floor_texture = _ConstantColor(floor_color)  # untextured: only the object needs trackable texture
+    floor_label = 255
+    parts = [RenderPart(mesh, tex, k + 1) for k, (mesh, tex) in enumerate(zip(canonical_meshes, textures))]
+    renderer = SceneRenderer(parts + [RenderPart(floor, floor_texture, floor_label)], camera,
+                             supersample=config.supersample, num_threads=render_threads)
+    rgb = np.empty((n_frames, config.height, config.width, 3), np.uint8)
+    labels = np.empty((n_frames, config.height, config.width), np.uint8)
+    depth = np.empty((n_frames, config.height, config.width), np.float32)
+    for t in range(n_frames):
+        out = renderer.render([*transforms[:, t], np.eye(4)])
+        rgb[t], depth[t] = out.rgb, out.depth
+        labels[t] = np.where(out.labels == floor_label, 0, out.labels)
+
+    # Canonical geometry: coloured mesh and coloured surface samples (albedo, unshaded).
+    vertices = np.concatenate([m.vertices for m in canonical_meshes])
+    offsets = np.cumsum([0] + [len(m.vertices) for m in canonical_meshes])
+    faces = np.concatenate([m.faces + o for m, o in zip(canonical_meshes, offsets[:-1])])
+    vertex_labels = np.repeat(np.arange(n_parts), [len(m.vertices) for m in canonical_meshes])
+    vertex_colors = np.concatenate([_to_uint8(tex(m.vertices)) for m, tex in zip(canonical_meshes, textures)])
+    combined = trimesh.Trimesh(vertices, faces, process=False)
+    points, face_index = trimesh.sample.sample_surface(combined, config.n_points, seed=int(rng.integers(2**31)))
+    face_part = vertex_labels[faces[:, 0]]
+    point_labels = face_part[face_index]
+    point_colors = np.empty((len(points), 3), np.uint8)
+    for k, tex in enumerate(textures):
+        sel = point_labels == k
+        point_colors[sel] = _to_uint8(tex(points[sel]))
+    meta = {
+        "id": f"{index:02d}-{asset_name}",
+        "fps": config.fps,
+        "prompt": PROMPTS[asset.category],
+        "camera": {"K": camera.K.tolist(), "world2cam": camera.world2cam.tolist()},
+        "scene": {"floor_height": 0.0},
+        "parts": [
+            {"name": p.name, "joint_type": p.joint_type,
+             "axis": p.axis.tolist(), "pivot": (closed2canonical[k][:3, :3] @ p.pivot + closed2canonical[k][:3, 3]).tolist(),
+             "open_range": float(p.open_range)}
+            for k, p in enumerate(asset.parts)
+        ],
+        "provenance": {"dataset": "synth-artic", "generator_version": GENERATOR_VERSION, "seed": seed,
+                       "index": index, "asset": asset.name, "category": asset.category, "source": asset.source},
+    }
+    return {
+        "meta": meta, "rgb": rgb, "labels": labels, "depth": depth,
+        "mesh_vertices": vertices, "mesh_faces": faces, "mesh_colors": vertex_colors,
+        "points": points, "point_colors": point_colors, "point_normals": combined.face_normals[face_index],
+        "ground_truth": {
+            "part_transforms": transforms, "joint_states": openings,
+            "point_part_labels": point_labels.astype(np.int16), "vertex_part_labels": vertex_labels.astype(np.int16),
+        },
+    }
+
+
+@dataclass(frozen=True)
+class _ConstantColor:
+    color: np.ndarray
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.color, points.shape)
+
+
+def _to_uint8(colors: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(colors, 0, 1) * 255).astype(np.uint8)
+
+
+def _write_one(job: tuple[int, str, int, SynthConfig, Path]) -> dict[str, Any]:
+    index, asset_name, seed, config, folder = job
+    data = build_sample(index, asset_name, seed, config, render_threads=1)
+    meta = data.pop("meta")
+    write_sample(folder / meta["id"], meta, **data)
+    return {"id": meta["id"], "asset": asset_name, "category": meta["provenance"]["category"],
+            "n_frames": int(data["rgb"].shape[0])}
+
+
+def set_folder(root: Path, name: str, seed: int) -> Path:
+    """``<root>/<name>/seed-<seed>``."""
+    return Path(root) / name / f"seed-{seed}"
+
+
+def is_complete(folder: Path) -> bool:
+    """A set is complete when its manifest exists and names the current versions."""
+    from arthoi_bench.fileio import read_json
+
+    path = folder / "manifest.json"
+    if not path.is_file():
+        return False
+    try:
+        manifest = read_json(path)
+    except Exception:  # a corrupt manifest means an incomplete set: regenerate
+        return False
+    return manifest.get("generator_version") == GENERATOR_VERSION and manifest.get("format_version") == FORMAT_VERSION
+
+
+def generate_set(
+    root: Path, seed: int, name: str = "synth-artic", config: SynthConfig = SynthConfig(),
+    show_progress: bool = True, force: bool = False, workers: int | None = None,
+) -> Path:
+    """Generate a set into ``<root>/<name>/seed-<seed>`` unless a complete one is cached there.
+
+    The set is written into a temporary sibling folder and renamed into place when complete, so an
+    interrupted generation never leaves a half set that looks valid.
+
+    Args:
+        root: data root.
+        seed: set seed.
+        name: dataset name (folder).
+        config: generation settings.
+        show_progress: progress bar on stderr.
+        force: regenerate even when a complete set is cached.
+        workers: processes (default: one per core).
+
+    Returns:
+        The set folder.
+    """
+    from arthoi_bench.runner import progress_bar
+
+    folder = set_folder(root, name, seed)
+    if is_complete(folder) and not force:
+        return folder
+    partial = folder.with_name(folder.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    start = time.perf_counter()
+    jobs = [(index, asset_name, seed, config, partial) for index, asset_name in enumerate(config.assets)]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    description = f"synth {name} seed {seed}"
+    if workers == 1:
+        entries = [_write_one(job) for job in progress_bar(jobs, description, len(jobs), show_progress)]
+    else:
+        # One process per core; each renders and writes whole samples (the renderer's Python-side
+        # shading is single-threaded, so processes scale where threads do not).
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            entries = list(progress_bar(pool.map(_write_one, jobs), description, len(jobs), show_progress))
+    manifest = {
+        "dataset": name, "format_version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION, "seed": seed,
+        "config": dataclasses.asdict(config), "samples": entries,
+        "generation_seconds": round(time.perf_counter() - start, 1),
+    }
+    manifest["digest"] = manifest_digest(manifest)
+    atomic_write_json(partial / "manifest.json", manifest)
+    if folder.exists():
+        old = folder.with_name(folder.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        folder.rename(old)
+        partial.rename(folder)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        partial.rename(folder)
+    return folder

@@ -1,0 +1,1 @@
+"""Components shared by methods: point tracking, joint fitting."""

@@ -1,0 +1,332 @@
+"""The articulation table (the paper's Table 3) from stored run folders, plus the per-frame plot.
+
+Inputs are run folders ``runs/<dataset>/<method>/<ablation>/<run-id>/``; only their ``scores.json``
+(run identity and the aggregated values of each metric) is read for the table, and
+``metrics/rotation_error@v<N>.jsonl`` for the plot. Values in the scores are SI; they are converted for
+display by :func:`arthoi_bench.units.to_display` only.
+
+One measured row per run folder, then the paper's rows (:mod:`arthoi_bench.reports.paper_numbers`),
+which are labelled as reported and never take part in the bold "best" comparison. Runs of methods that
+read 3D ground truth (``uses_ground_truth`` non-empty) carry a † footnote. A column never mixes metric
+versions: :func:`build_articulation_table` raises :class:`UserError` instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from arthoi_bench.reports.paper_numbers import ARTICULATION, PaperTable
+from arthoi_bench.reports.tables import Cell, Column, Row, Table, render_csv, render_latex, render_markdown
+
+from arthoi_bench.api.errors import UserError, ValidationError
+from arthoi_bench.fileio import atomic_write_text
+from arthoi_bench.store import RunDir, find_runs
+from arthoi_bench.units import to_display
+
+#: Data seed of the built-in datasets' default sets; other seeds are shown in the row label.
+DEFAULT_DATA_SEED = 0
+#: ``build_report`` output formats → file suffix.
+FORMATS: dict[str, str] = {"md": ".md", "latex": ".tex", "csv": ".csv"}
+PLOT_NAME = "rotation_error_per_frame.png"
+
+
+@dataclass(frozen=True)
+class MetricColumn:
+    """A value column drawn from one key of one metric's aggregated values.
+
+    Attributes:
+        column: the displayed column (unit is the display unit).
+        metric: metric name in ``scores.json``.
+        value_key: key in the metric's ``values``.
+        si_unit: unit of the stored value (``"rad"``, ``"m"``, ``"ratio"``).
+        optional: shown only when some run has the metric at all.
+        missing_reason: footnote when the metric is ok but this value is None.
+    """
+
+    column: Column
+    metric: str
+    value_key: str
+    si_unit: str
+    optional: bool = False
+    missing_reason: str = ""
+
+
+def _metric_column(key: str, name: str, metric: str, value_key: str, si_unit: str, direction: str | None,
+                   fmt: str = "{:.2f}", optional: bool = False, missing_reason: str = "") -> MetricColumn:
+    _, display_unit = to_display(None, si_unit)
+    column = Column(key, name, display_unit, direction, fmt)  # type: ignore[arg-type]
+    return MetricColumn(column, metric, value_key, si_unit, optional, missing_reason)
+
+
+#: The articulation table's columns, in order. Keys ``rot_mean/max/min`` are shared with the paper rows.
+ARTICULATION_COLUMNS: tuple[MetricColumn, ...] = (
+    _metric_column("rot_mean", "Rot mean", "rotation_error", "mean", "rad", "down"),
+    _metric_column("rot_max", "Rot max", "rotation_error", "max", "rad", "down"),
+    _metric_column("rot_min", "Rot min", "rotation_error", "min", "rad", "down"),
+    _metric_column("rot_median", "Rot median", "rotation_error", "median", "rad", "down"),
+    _metric_column("rot_std", "Rot std", "rotation_error", "std", "rad", None),
+    _metric_column("axis_angle", "Axis ang.", "axis_error", "axis_angle", "rad", "down", optional=True,
+                   missing_reason="axis_error: no estimated axis"),
+    _metric_column("axis_distance", "Axis dist.", "axis_error", "axis_distance", "m", "down", optional=True,
+                   missing_reason="axis_error: no revolute part with an estimated axis"),
+    _metric_column("type_accuracy", "Type acc.", "axis_error", "type_accuracy", "ratio", "up", "{:.1f}",
+                   optional=True),
+    _metric_column("trans_mean", "Trans. err", "translation_error", "mean", "m", "down", optional=True,
+                   missing_reason="translation_error: no value"),
+)
+
+LABEL_NAMES = ("Method", "Ablation", "Dataset", "N")
+
+
+# ---------------------------------------------------------------------------------------- run folders
+@dataclass(frozen=True)
+class RunScores:
+    """The ``scores.json`` of one run folder.
+
+    Attributes:
+        path: the run folder.
+        run: the ``run`` block (dataset, data_seed, method, ablation, run_id, n_samples, uses_ground_truth …).
+        metrics: ``"<name>@v<N>"`` → entry (metric, version, unit, status, reason, n_ok, n_total, values).
+    """
+
+    path: Path
+    run: Mapping[str, Any]
+    metrics: Mapping[str, Mapping[str, Any]]
+
+    def versions(self, metric: str) -> dict[int, Mapping[str, Any]]:
+        """Entries of one metric by version (usually one)."""
+        return {int(e["version"]): e for e in self.metrics.values() if e.get("metric") == metric}
+
+    @property
+    def sort_key(self) -> tuple[str, str, str, str, str]:
+        """Deterministic row order: dataset, method, ablation, run id (then the path, for ties)."""
+        run = self.run
+        keys = (run["dataset"], run["method"], run["ablation"], run["run_id"], self.path)
+        return tuple(str(k) for k in keys)  # type: ignore[return-value]
+
+
+def find_run_dirs(paths: Iterable[Path | str]) -> list[Path]:
+    """Run folders named by ``paths``.
+
+    Each path is a run folder (it holds ``scores.json``) or a folder searched recursively for them
+    (e.g. ``runs/`` or ``runs/synth-artic``).
+
+    Args:
+        paths: folders.
+
+    Returns:
+        Run folders, resolved, deduplicated and sorted.
+
+    Raises:
+        UserError: a path is missing or holds no scored run.
+    """
+    found: set[Path] = set()
+    for path in map(Path, paths):
+        runs = find_runs([path])  # the store's discovery rule, checked per path to name the empty one
+        if not runs:
+            raise UserError(f"{path}: no scores.json in or below it (run `arthoi-bench eval` first)")
+        found |= {run.path.resolve() for run in runs}
+    return sorted(found)
+
+
+def load_run_scores(run_dir: Path | str) -> RunScores:
+    """Read and check a run folder's ``scores.json``.
+
+    Raises:
+        ValidationError: the file is missing, corrupt, or lacks a required field (named in the message).
+    """
+    run = RunDir(Path(run_dir))
+    path, doc = run.scores_path, run.read_scores()
+    if not (isinstance(doc, dict) and all(isinstance(doc.get(k), dict) for k in ("run", "metrics"))):
+        raise ValidationError(f"{path}: expected an object with 'run' and 'metrics' objects")
+    for name in ("dataset", "method", "ablation", "run_id"):
+        if name not in doc["run"]:
+            raise ValidationError(f"{path}: field 'run.{name}' is missing")
+    for key, entry in doc["metrics"].items():
+        if not isinstance(entry, dict) or "metric" not in entry or "version" not in entry:
+            raise ValidationError(f"{path}: metric entry '{key}' lacks 'metric' or 'version'")
+    return RunScores(Path(run_dir), doc["run"], doc["metrics"])
+
+
+def choose_versions(
+    runs: Sequence[RunScores], metrics: Iterable[str], pinned: Mapping[str, int] | None = None
+) -> dict[str, int]:
+    """The one version of each metric a report column shows.
+
+    Args:
+        runs: the runs of the report.
+        metrics: metric names the report shows.
+        pinned: metric → version chosen by the caller (runs without it show "n/a").
+
+    Returns:
+        metric → version, for metrics present in some run (or pinned).
+
+    Raises:
+        UserError: the runs hold several versions of a metric and none is pinned.
+    """
+    pinned = dict(pinned or {})
+    chosen: dict[str, int] = {}
+    for metric in metrics:
+        if metric in pinned:
+            chosen[metric] = int(pinned[metric])
+            continue
+        by_version: dict[int, list[str]] = {}
+        for run in runs:
+            for version in run.versions(metric):
+                by_version.setdefault(version, []).append(str(run.path))
+        if len(by_version) > 1:
+            listing = "; ".join(f"v{v}: {', '.join(paths)}" for v, paths in sorted(by_version.items()))
+            raise UserError(
+                f"the runs mix versions of metric '{metric}' ({listing}); a column shows one version: "
+                f"re-evaluate the runs or pin one (metric_versions={{'{metric}': N}})"
+            )
+        if by_version:
+            chosen[metric] = next(iter(by_version))
+    return chosen
+
+
+# ---------------------------------------------------------------------------------------------- table
+def _dataset_label(run: Mapping[str, Any]) -> str:
+    seed = run.get("data_seed")
+    label = str(run["dataset"])
+    return label if seed in (None, DEFAULT_DATA_SEED) else f"{label} (seed {seed})"
+
+
+def _cell(run: RunScores, spec: MetricColumn, version: int | None) -> Cell:
+    entries = run.versions(spec.metric)
+    entry = entries.get(version) if version is not None else None
+    if entry is None:
+        if entries:
+            have = ", ".join(f"v{v}" for v in sorted(entries))
+            return Cell.na(f"{spec.metric}: run has {have} only, the table shows v{version}")
+        return Cell.na(f"{spec.metric}: not computed for this run")
+    if entry.get("status", "ok") != "ok":
+        return Cell.na(f"{spec.metric}: {entry.get('reason') or entry.get('status')}")
+    raw = entry.get("values", {}).get(spec.value_key)
+    if raw is None:
+        return Cell.na(spec.missing_reason or f"{spec.metric}: no '{spec.value_key}' value")
+    value, _ = to_display(float(raw), spec.si_unit)
+    n_ok, n_total = entry.get("n_ok"), entry.get("n_total")
+    note = f"{spec.metric}: scored on {n_ok} of {n_total} samples" if n_ok != n_total else ""
+    return Cell(value, note)
+
+
+def build_articulation_table(
+    run_dirs: Iterable[Path | str],
+    metric_versions: Mapping[str, int] | None = None,
+    paper: PaperTable | None = ARTICULATION,
+) -> Table:
+    """Build the articulation table of the given runs plus the paper's reported rows.
+
+    Args:
+        run_dirs: run folders, or folders holding them (see :func:`find_run_dirs`).
+        metric_versions: pin a metric's version (e.g. ``{"rotation_error": 2}``) when runs hold several.
+        paper: the paper table whose rows follow the measured ones (None: measured rows only).
+
+    Returns:
+        The table: rotation columns always; axis, type and translation columns when some run has them.
+
+    Raises:
+        UserError: no run found, or a column would mix metric versions.
+    """
+    runs = sorted((load_run_scores(p) for p in find_run_dirs(run_dirs)), key=lambda r: r.sort_key)
+    metric_names = list(dict.fromkeys(spec.metric for spec in ARTICULATION_COLUMNS))
+    versions = choose_versions(runs, metric_names, metric_versions)
+    specs = [s for s in ARTICULATION_COLUMNS if not s.optional or any(r.versions(s.metric) for r in runs)]
+
+    gt_users: dict[str, set[str]] = {}
+    rows: list[Row] = []
+    for run in runs:
+        info = run.run
+        uses = tuple(info.get("uses_ground_truth") or ())
+        if uses:
+            gt_users.setdefault(", ".join(uses), set()).add(str(info["method"]))
+        n_samples = str(info.get("n_samples", ""))
+        labels = (str(info["method"]), str(info["ablation"]), _dataset_label(info), n_samples)
+        cells = {s.column.key: _cell(run, s, versions.get(s.metric)) for s in specs}
+        rows.append(Row(labels, cells, measured=True, markers=("dag",) if uses else ()))
+    rows = _disambiguate(rows, runs)
+    if paper is not None:
+        for paper_row in paper.rows:
+            cells = {key: Cell(value) for key, value in paper_row.values.items()}
+            rows.append(Row((paper_row.method, "", paper.source, ""), cells, measured=False,
+                            source="reported in paper", group=1))
+
+    markers = {}
+    if gt_users:
+        if len(gt_users) == 1:
+            markers["dag"] = f"uses 3D ground truth: {next(iter(gt_users))}"
+        else:
+            parts = "; ".join(f"{', '.join(sorted(m))}: {fields}" for fields, m in sorted(gt_users.items()))
+            markers["dag"] = f"uses 3D ground truth ({parts})"
+    shown = ", ".join(f"{m} v{v}" for m, v in versions.items() if any(s.metric == m for s in specs))
+    notes = [
+        f"Measured ({shown or 'no metrics'}): errors per ground-truth moving part and frame t >= 1, pooled "
+        "over the frames of all samples of a run; std is the population std.",
+    ]
+    if paper is not None:
+        notes.append(f"Paper rows: {paper.citation}; copied, not re-measured, never bold.")
+    return Table(
+        title="Articulated object dynamics (monocular)",
+        label_names=LABEL_NAMES,
+        columns=tuple(s.column for s in specs),
+        rows=tuple(rows),
+        markers=markers,
+        notes=tuple(notes),
+        latex_label="tab:articulation",
+    )
+
+
+def _disambiguate(rows: list[Row], runs: Sequence[RunScores]) -> list[Row]:
+    """Append the run id to the ablation label of rows whose labels would otherwise coincide."""
+    counts: dict[tuple[str, ...], int] = {}
+    for row in rows:
+        counts[row.labels] = counts.get(row.labels, 0) + 1
+    out = []
+    for row, run in zip(rows, runs, strict=True):
+        if counts[row.labels] > 1:
+            labels = (row.labels[0], f"{row.labels[1]} [{run.run['run_id']}]", *row.labels[2:])
+            row = Row(labels, row.cells, row.measured, row.source, row.markers, row.group)
+        out.append(row)
+    return out
+
+
+# --------------------------------------------------------------------------------------------- report
+def build_report(
+    run_dirs: Iterable[Path | str],
+    out_dir: Path | str,
+    formats: Sequence[str] = ("md", "latex", "csv"),
+    metric_versions: Mapping[str, int] | None = None,
+) -> dict[str, str]:
+    """Write ``articulation.{md,tex,csv}`` (those in ``formats``) and ``rotation_error_per_frame.png``.
+
+    Args:
+        run_dirs: run folders, or folders holding them.
+        out_dir: output folder (created).
+        formats: any of ``"md"``, ``"latex"``, ``"csv"``.
+        metric_versions: pinned metric versions (see :func:`build_articulation_table`).
+
+    Returns:
+        The table text by format (the CLI prints the one asked for).
+
+    Raises:
+        UserError: an unknown format, no runs, or mixed metric versions.
+    """
+    from arthoi_bench.reports.plots import plot_rotation_error_per_frame  # matplotlib only when plotting
+
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise UserError(f"unknown report formats {unknown}; known: {list(FORMATS)}")
+    run_dirs = find_run_dirs(run_dirs)
+    table = build_articulation_table(run_dirs, metric_versions)
+    renderers = {"md": render_markdown, "latex": render_latex, "csv": render_csv}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    texts = {name: renderers[name](table) for name in formats}
+    for name, text in texts.items():
+        atomic_write_text(out_dir / f"articulation{FORMATS[name]}", text)
+    plot_rotation_error_per_frame(run_dirs, out_dir / PLOT_NAME, metric_versions)
+    return texts

@@ -1,0 +1,55 @@
+import subprocess
+import sys
+
+import pytest
+
+from arthoi_bench.cli.main import main
+
+
+def test_unknown_method_is_a_one_line_user_error(capsys):
+    assert main(["run", "--method", "statc", "--dataset", "synth-artic"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert "unknown method 'statc'; did you mean 'static'" in err
+
+
+def test_bad_arguments_exit_2_with_one_line():
+    proc = subprocess.run([sys.executable, "-m", "arthoi_bench.cli.main", "run"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "required" in proc.stderr
+
+
+def test_ls_methods_lists_descriptions(capsys):
+    assert main(["ls", "methods"]) == 0
+    out = capsys.readouterr().out
+    assert "static" in out and "oracle-3d" in out and "uses GT: depth" in out
+
+
+def test_ls_ablations_and_options(capsys, monkeypatch):
+    monkeypatch.setenv("ARTHOI_BENCH_PLUGINS", "arthoi_bench.testing:PLUGINS")
+    assert main(["ls", "ablations", "--method", "dummy"]) == 0
+    out = capsys.readouterr().out
+    assert "exact" in out and "angle_scale=1.0" in out
+    assert main(["ls", "options", "--method", "dummy"]) == 0
+    assert "noise_deg" in capsys.readouterr().out
+
+
+def test_bad_option_and_sample_names(capsys, monkeypatch, tmp_path):
+    monkeypatch.setenv("ARTHOI_BENCH_PLUGINS", "arthoi_bench.testing:PLUGINS")
+    base = ["run", "-m", "dummy", "-d", "toy", "--out", str(tmp_path)]
+    assert main(base + ["-o", "angle_scal=1"]) == 2
+    assert "did you mean 'angle_scale'" in capsys.readouterr().err
+    assert main(base + ["-o", "angle_scale=abc"]) == 2
+    assert "cannot parse 'abc'" in capsys.readouterr().err
+    assert main(base + ["--samples", "toy-9"]) == 2
+    assert "unknown sample 'toy-9'" in capsys.readouterr().err
+    assert main(base + ["--ablation", "exat"]) == 2
+    assert "did you mean 'exact'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["run", "eval", "report", "ls", "synth"])
+def test_every_command_has_help(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    assert len(capsys.readouterr().out) > 100

@@ -1,0 +1,181 @@
+"""Point trackers: LK accuracy on a known shift, forward-backward rejection, tracks files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from arthoi_bench.methods.common.point_tracking import (
+    LucasKanadeTracker,
+    TracksFileTracker,
+    frame_range,
+    sample_track_points,
+    save_tracks_file,
+)
+
+from arthoi_bench.api.errors import ValidationError
+
+HEIGHT, WIDTH = 96, 128
+SHIFT = np.array([0.7, -0.4])  # pixels per frame (u, v)
+
+
+def _texture(u: np.ndarray, v: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Band-limited grey texture (plane waves, wavelengths 6–24 px) as uint8 RGB: shifts are exact."""
+    rng = np.random.default_rng(seed)
+    image = np.zeros(u.shape)
+    for _ in range(40):
+        direction = rng.standard_normal(2)
+        k = 2 * np.pi / rng.uniform(6.0, 24.0) * direction / np.linalg.norm(direction)
+        image += np.sin(k[0] * u + k[1] * v + rng.uniform(0, 2 * np.pi))
+    grey = np.clip(128 + 110 * np.tanh(image / np.sqrt(20.0)), 0, 255).astype(np.uint8)
+    return np.repeat(grey[..., None], 3, axis=-1)
+
+
+def _shifted_video(n_frames: int) -> np.ndarray:
+    v, u = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float64)
+    return np.stack([_texture(u - t * SHIFT[0], v - t * SHIFT[1]) for t in range(n_frames)])
+
+
+@pytest.fixture(scope="module")
+def video() -> np.ndarray:
+    return _shifted_video(6)
+
+
+@pytest.fixture(scope="module")
+def query_points(video) -> np.ndarray:
+    inner = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    inner[15:-15, 15:-15] = True
+    return sample_track_points(inner, video[0], 150, min_distance=5)
+
+
+def test_frame_range():
+    assert frame_range(2, 5).tolist() == [2, 3, 4, 5]
+    assert frame_range(5, 2).tolist() == [5, 4, 3, 2]
+    assert frame_range(3, 3).tolist() == [3]
+
+
+def test_lk_recovers_known_shift(video, query_points):
+    tracks, visible = LucasKanadeTracker().track(video, query_points, 0, 5)
+    assert tracks.shape == (6, len(query_points), 2) and visible.shape == (6, len(query_points))
+    assert visible.mean() > 0.95
+    expected = query_points[None] + np.arange(6)[:, None, None] * SHIFT
+    error = np.linalg.norm(tracks - expected, axis=-1)[visible]
+    assert error.max() < 0.1, error.max()
+
+
+def test_lk_tracks_backwards(video, query_points):
+    start = query_points + 5 * SHIFT
+    tracks, visible = LucasKanadeTracker().track(video, start, 5, 0)
+    expected = start[None] - np.arange(6)[:, None, None] * SHIFT
+    assert visible[-1].mean() > 0.95
+    assert np.linalg.norm(tracks - expected, axis=-1)[visible].max() < 0.1
+
+
+def test_forward_backward_check_drops_changed_region(video, query_points):
+    changed = video[:2].copy()
+    box = (slice(30, 70), slice(40, 90))  # rows, columns
+    v, u = np.mgrid[box[0], box[1]].astype(np.float64)
+    changed[1][box] = _texture(u, v, seed=7)  # new, unrelated content in frame 1
+    _, visible = LucasKanadeTracker().track(changed, query_points, 0, 1)
+    margin = 8  # the LK window of points near the edge sees both contents
+    u0, v0 = query_points[:, 0], query_points[:, 1]
+    inside = (v0 > 30 + margin) & (v0 < 70 - margin) & (u0 > 40 + margin) & (u0 < 90 - margin)
+    outside = (v0 < 30 - margin) | (v0 > 70 + margin) | (u0 < 40 - margin) | (u0 > 90 + margin)
+    assert inside.sum() >= 5 and outside.sum() >= 20
+    assert not visible[1, inside].any()
+    assert visible[1, outside].mean() > 0.95
+
+
+def test_points_leaving_the_image_stay_lost():
+    video = _shifted_video(12)
+    points = np.array([[WIDTH - 4.0, 48.0], [60.0, 3.0], [60.0, 48.0], [-1.0, 10.0], [np.nan, 5.0]])
+    tracks, visible = LucasKanadeTracker().track(video, points, 0, 11)
+    assert not visible[:, 3:].any()  # outside or NaN from the start
+    assert visible[:, 2].all()
+    for i in (0, 1):  # leaves through the right / top edge
+        lost = np.flatnonzero(~visible[:, i])
+        assert len(lost) and (np.diff(visible[:, i].astype(int)) <= 0).all()  # never comes back
+        assert (tracks[visible[:, i], i, 0] <= WIDTH - 1).all() and (tracks[visible[:, i], i, 1] >= 0).all()
+    assert np.isfinite(tracks).all()
+
+
+def test_sample_track_points_respects_mask_and_spacing(video):
+    mask = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    mask[20:60, 30:90] = True
+    points = sample_track_points(mask, video[0], 200, min_distance=3, erode_px=2)
+    assert 50 < len(points) <= 200
+    u, v = points[:, 0], points[:, 1]
+    assert (u >= 32).all() and (u <= 87).all() and (v >= 22).all() and (v <= 57).all()  # eroded by 2
+    gaps = np.linalg.norm(points[:, None] - points[None], axis=-1) + np.eye(len(points)) * 1e9
+    assert gaps.min() >= 3 - 1e-9
+    again = sample_track_points(mask, video[0], 200, min_distance=3, erode_px=2)
+    np.testing.assert_array_equal(points, again)
+    drawn = sample_track_points(mask, video[0], 40, 3, rng=np.random.default_rng(1))
+    assert len(drawn) == 40
+    again = sample_track_points(mask, video[0], 40, 3, rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(drawn, again)
+    assert sample_track_points(np.zeros_like(mask), video[0], 10).shape == (0, 2)
+
+
+def test_tracks_file_round_trip(tmp_path, video, query_points):
+    tracks, visible = LucasKanadeTracker().track(video, query_points, 0, 5)
+    path = tmp_path / "tracks.npz"
+    save_tracks_file(path, tracks, visible, query_points, query_frame=0)
+    served = TracksFileTracker(path)
+    got_tracks, got_visible = served.track(video, query_points[::3], 0, 5)
+    np.testing.assert_allclose(got_tracks, tracks[:, ::3], atol=1e-4)  # stored as float32
+    np.testing.assert_array_equal(got_visible, visible[:, ::3])
+    # A query at another frame is matched against the file's positions there; backwards works too.
+    alive = np.flatnonzero(visible[3])[:10]
+    back_tracks, back_visible = served.track(video, tracks[3, alive], 3, 1)
+    np.testing.assert_allclose(back_tracks, tracks[[3, 2, 1]][:, alive], atol=1e-4)
+    np.testing.assert_array_equal(back_visible, visible[[3, 2, 1]][:, alive])
+
+
+def test_tracks_file_errors(tmp_path, video, query_points):
+    corrupt = tmp_path / "corrupt.npz"
+    corrupt.write_bytes(b"not a zip file")
+    with pytest.raises(ValidationError, match="corrupt.npz"):
+        TracksFileTracker(corrupt)
+    missing = tmp_path / "missing.npz"
+    np.savez(missing, tracks=np.zeros((6, 3, 2)), visible=np.ones((6, 3), bool), query_frame=np.int64(0))
+    with pytest.raises(ValidationError, match="missing.npz.*'query_points'"):
+        TracksFileTracker(missing)
+    mismatched = tmp_path / "mismatched.npz"
+    np.savez(
+        mismatched,
+        tracks=np.zeros((6, 3, 2)),
+        visible=np.ones((6, 4), bool),
+        query_points=np.zeros((3, 2)),
+        query_frame=np.int64(0),
+    )
+    with pytest.raises(ValidationError, match="mismatched.npz.*'visible'"):
+        TracksFileTracker(mismatched)
+    bad_frame = tmp_path / "bad_frame.npz"
+    np.savez(
+        bad_frame,
+        tracks=np.zeros((6, 3, 2)),
+        visible=np.ones((6, 3), bool),
+        query_points=np.zeros((3, 2)),
+        query_frame=np.int64(9),
+    )
+    with pytest.raises(ValidationError, match="'query_frame'"):
+        TracksFileTracker(bad_frame)
+    pickled = tmp_path / "pickled.npz"
+    np.savez(
+        pickled,
+        tracks=np.array([object()]),
+        visible=np.ones((6, 3), bool),
+        query_points=np.zeros((3, 2)),
+        query_frame=np.int64(0),
+    )
+    with pytest.raises(ValidationError, match="pickled.npz"):
+        TracksFileTracker(pickled)
+
+    good = tmp_path / "good.npz"
+    save_tracks_file(
+        good, np.repeat(query_points[None], 4, axis=0), np.ones((4, len(query_points)), bool), query_points, 0
+    )
+    with pytest.raises(ValidationError, match="covers 4 frames, the video has 6"):
+        TracksFileTracker(good).track(video, query_points, 0, 3)
+    with pytest.raises(ValidationError, match="no track within"):
+        TracksFileTracker(good).track(video[:4], query_points[:2] + 3.0, 0, 3)
