@@ -95,9 +95,14 @@ def get(kind: Kind, name: str) -> MethodSpec | DatasetSpec | MetricSpec:
     except RegistryError:
         raise
     except Exception as exc:  # a broken plugin must not look like an unknown name
-        raise RegistryError(f"{kind[:-1]} '{name}' ({entry.target}) failed to load: {type(exc).__name__}: {exc}") from exc
+        raise RegistryError(
+            f"{kind[:-1]} '{name}' ({entry.target}) failed to load: {type(exc).__name__}: {exc}"
+        ) from exc
     if not isinstance(spec, _SPEC_TYPES[kind]):
-        raise RegistryError(f"{kind[:-1]} '{name}' ({entry.target}) is a {type(spec).__name__}, not a {_SPEC_TYPES[kind].__name__}")
+        raise RegistryError(
+            f"{kind[:-1]} '{name}' ({entry.target}) is a {type(spec).__name__}, "
+            f"not a {_SPEC_TYPES[kind].__name__}"
+        )
     if spec.name != name:
         raise RegistryError(f"{kind[:-1]} entry point '{name}' loads a spec named '{spec.name}'")
     return spec

@@ -53,8 +53,10 @@ class Context:
         return iter(progress_bar(iterable, description, total, self.show_progress, leave=False))
 
 
-def progress_bar(iterable: Iterable[T], description: str, total: int | None, enabled: bool, leave: bool = True):
-    """tqdm on stderr, or the bare iterable when disabled."""
+def progress_bar(
+    iterable: Iterable[T], description: str, total: int | None, enabled: bool, leave: bool = True
+):
+    """Tqdm on stderr, or the bare iterable when disabled."""
     if not enabled:
         return iterable
     from tqdm import tqdm
@@ -110,7 +112,10 @@ def run_method(
 
 
 def evaluate_run(
-    run: RunDir, dataset: Dataset, metrics: Sequence[MetricSpec], sample_ids: Sequence[str] | None = None,
+    run: RunDir,
+    dataset: Dataset,
+    metrics: Sequence[MetricSpec],
+    sample_ids: Sequence[str] | None = None,
     show_progress: bool = True,
 ) -> dict[str, Any]:
     """Score the stored results of ``run`` and write ``metrics/*.jsonl`` and ``scores.json``.
@@ -133,11 +138,14 @@ def evaluate_run(
     if missing:
         raise UserError(f"{run.path}: no results for samples {missing[:5]}{' …' if len(missing) > 5 else ''}")
     cached = {spec.key: run.read_metric_records(spec.key) for spec in metrics}
-    records: dict[str, dict[str, tuple[MetricRecord, str]]] = {spec.key: dict(cached[spec.key]) for spec in metrics}
+    records: dict[str, dict[str, tuple[MetricRecord, str]]] = {
+        spec.key: dict(cached[spec.key]) for spec in metrics
+    }
     for sample_id in progress_bar(sample_ids, "evaluate", len(sample_ids), show_progress):
         digest = run.result_digest(sample_id)
         todo = [
-            spec for spec in metrics
+            spec
+            for spec in metrics
             if not (
                 sample_id in cached[spec.key]
                 and cached[spec.key][sample_id][1] == digest
@@ -173,9 +181,16 @@ def evaluate_run(
         chosen = [records[spec.key][s][0] for s in sample_ids]
         ok = [r for r in chosen if r.status == "ok"]
         entry: dict[str, Any] = {
-            "metric": spec.name, "version": spec.version, "unit": spec.unit,
-            "higher_is_better": spec.higher_is_better, "params": dict(spec.params),
-            "n_ok": len(ok), "n_total": len(chosen), "values": {}, "status": "ok", "reason": "",
+            "metric": spec.name,
+            "version": spec.version,
+            "unit": spec.unit,
+            "higher_is_better": spec.higher_is_better,
+            "params": dict(spec.params),
+            "n_ok": len(ok),
+            "n_total": len(chosen),
+            "values": {},
+            "status": "ok",
+            "reason": "",
         }
         if ok:
             entry["values"] = spec.aggregate(ok)

@@ -28,7 +28,17 @@ from arthoi_bench.api.result import HOIResult
 from arthoi_bench.fileio import atomic_write_json, atomic_write_text, read_json
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
-_ENV_PACKAGES = ("numpy", "scipy", "trimesh", "embreex", "mujoco", "opencv-python-headless", "torch", "anny", "smplx")
+_ENV_PACKAGES = (
+    "numpy",
+    "scipy",
+    "trimesh",
+    "embreex",
+    "mujoco",
+    "opencv-python-headless",
+    "torch",
+    "anny",
+    "smplx",
+)
 
 
 def config_hash(config_doc: Mapping[str, Any]) -> str:
@@ -217,7 +227,11 @@ def find_runs(paths: Sequence[Path]) -> list[RunDir]:
     for path in map(Path, paths):
         if not path.exists():
             raise StoreError(f"{path}: no such run folder")
-        candidates = [path] if (path / "scores.json").is_file() else sorted(p.parent for p in path.rglob("scores.json"))
+        candidates = (
+            [path]
+            if (path / "scores.json").is_file()
+            else sorted(p.parent for p in path.rglob("scores.json"))
+        )
         for candidate in candidates:
             found[candidate.resolve()] = RunDir(candidate)
     return [found[key] for key in sorted(found)]

@@ -51,7 +51,10 @@ def make_toy_sample(sample_id: str = "toy-0", n_frames: int = 6, width: int = 16
     labels = np.repeat([0, 1], len(grid))
     angles = toy_door_angles(n_frames)
     transforms = np.stack(
-        [np.broadcast_to(np.eye(4), (n_frames, 4, 4)), np.stack([revolute_transform([0, 0, 1], [0, 0, 0], a) for a in angles])]
+        [
+            np.broadcast_to(np.eye(4), (n_frames, 4, 4)),
+            np.stack([revolute_transform([0, 0, 1], [0, 0, 0], a) for a in angles]),
+        ]
     )
     mask = np.zeros((n_frames, height, width), bool)
     mask[:, 2:-2, 3:-3] = True
@@ -68,14 +71,23 @@ def make_toy_sample(sample_id: str = "toy-0", n_frames: int = 6, width: int = 16
         depth=np.full((n_frames, height, width), 3.0, np.float32),
     )
     canonical = CanonicalObject(
-        vertices=points, faces=np.zeros((0, 3), np.int32), vertex_colors=np.full((len(points), 3), 128, np.uint8),
-        points=points, point_colors=np.full((len(points), 3), 128, np.uint8),
+        vertices=points,
+        faces=np.zeros((0, 3), np.int32),
+        vertex_colors=np.full((len(points), 3), 128, np.uint8),
+        points=points,
+        point_colors=np.full((len(points), 3), 128, np.uint8),
         point_normals=np.tile(np.array([[0.0, -1.0, 0.0]], np.float32), (len(points), 1)),
     )
     return Sample(
-        id=sample_id, video=np.full((n_frames, height, width, 3), 90, np.uint8), fps=30.0,
-        camera=Camera(K, world2cam, width, height), masks=Masks(object=mask), canonical_object=canonical,
-        prompt="a door opens", ground_truth=gt, provenance={"dataset": "toy"},
+        id=sample_id,
+        video=np.full((n_frames, height, width, 3), 90, np.uint8),
+        fps=30.0,
+        camera=Camera(K, world2cam, width, height),
+        masks=Masks(object=mask),
+        canonical_object=canonical,
+        prompt="a door opens",
+        ground_truth=gt,
+        provenance={"dataset": "toy"},
     )
 
 
@@ -104,8 +116,12 @@ class ToyDataset:
 class DummyConfig:
     """Options of the dummy method."""
 
-    angle_scale: float = field(default=0.5, metadata={"help": "answer this fraction of the toy door's schedule"})
-    noise_deg: float = field(default=0.0, metadata={"help": "add seeded noise (degrees) to each frame's angle"})
+    angle_scale: float = field(
+        default=0.5, metadata={"help": "answer this fraction of the toy door's schedule"}
+    )
+    noise_deg: float = field(
+        default=0.0, metadata={"help": "add seeded noise (degrees) to each frame's angle"}
+    )
     sleep_s: float = field(default=0.0, metadata={"help": "sleep per sample (to test interruption)"})
 
 
@@ -118,7 +134,11 @@ def _run_dummy(sample: Sample, config: DummyConfig, ctx: Any) -> HOIResult:
     # Label the door by geometry the method is given (the canonical points), not by ground truth.
     labels = (sample.canonical_object.points[:, 0] > 0).astype(np.int64)
     return HOIResult(
-        sample_id=sample.id, method="dummy", ablation="default", n_frames=sample.n_frames, fps=sample.fps,
+        sample_id=sample.id,
+        method="dummy",
+        ablation="default",
+        n_frames=sample.n_frames,
+        fps=sample.fps,
         object_motion=ObjectMotion(transforms, labels, (None, None)),
         diagnostics={"saw_ground_truth": sample.ground_truth is not None},
     )
@@ -129,7 +149,10 @@ DUMMY_METHOD = MethodSpec(
     description="Test method: rotates the toy door by a fixed fraction of its schedule",
     config_cls=DummyConfig,
     run=_run_dummy,
-    ablations={"default": Ablation("half the schedule"), "exact": Ablation("the exact schedule", {"angle_scale": 1.0})},
+    ablations={
+        "default": Ablation("half the schedule"),
+        "exact": Ablation("the exact schedule", {"angle_scale": 1.0}),
+    },
     kind="baseline",
 )
 

@@ -16,8 +16,16 @@ def _result(sample, **kw):
         np.zeros(len(sample.canonical_object.points), np.int64),
         (None, JointEstimate("revolute", np.array([0.0, 0, 1]), np.zeros(3), np.linspace(0, 1, T))),
     )
-    fields = dict(sample_id=sample.id, method="m", ablation="a", n_frames=T, fps=30.0, object_motion=motion,
-                  timings={"stage1": 1.5}, diagnostics={"loss": np.arange(3.0), "note": "x"})
+    fields = dict(
+        sample_id=sample.id,
+        method="m",
+        ablation="a",
+        n_frames=T,
+        fps=30.0,
+        object_motion=motion,
+        timings={"stage1": 1.5},
+        diagnostics={"loss": np.arange(3.0), "note": "x"},
+    )
     fields.update(kw)
     return HOIResult(**fields)
 
@@ -28,7 +36,11 @@ def test_sample_validates_and_withholds_ground_truth():
     assert seen.ground_truth is None
     assert sample.ground_truth is not None  # the original is untouched
     only_depth = sample.for_method(["depth"]).ground_truth
-    assert only_depth.depth is not None and only_depth.part_transforms is None and only_depth.point_part_labels is None
+    assert (
+        only_depth.depth is not None
+        and only_depth.part_transforms is None
+        and only_depth.point_part_labels is None
+    )
 
 
 def test_unknown_ground_truth_field_is_refused():
@@ -41,8 +53,14 @@ def test_unknown_ground_truth_field_is_refused():
     [
         (lambda s: {"video": s.video[:, :, :, :2]}, "field 'video' has shape"),
         (lambda s: {"video": s.video.astype(np.float32)}, "dtype"),
-        (lambda s: {"masks": dataclasses.replace(s.masks, object=s.masks.object[:-1])}, "mismatched frame counts"),
-        (lambda s: {"masks": dataclasses.replace(s.masks, object=np.zeros_like(s.masks.object))}, "is empty in frames"),
+        (
+            lambda s: {"masks": dataclasses.replace(s.masks, object=s.masks.object[:-1])},
+            "mismatched frame counts",
+        ),
+        (
+            lambda s: {"masks": dataclasses.replace(s.masks, object=np.zeros_like(s.masks.object))},
+            "is empty in frames",
+        ),
         (lambda s: {"fps": float("nan")}, "fps"),
     ],
 )
@@ -63,7 +81,9 @@ def test_nan_in_pose_is_rejected():
     bad = result.object_motion.part_transforms.copy()
     bad[0, 1, 1, 1] = np.nan
     with pytest.raises(ValidationError, match="non-finite"):
-        dataclasses.replace(result, object_motion=dataclasses.replace(result.object_motion, part_transforms=bad))
+        dataclasses.replace(
+            result, object_motion=dataclasses.replace(result.object_motion, part_transforms=bad)
+        )
 
 
 def test_result_rejects_non_rigid_and_bad_labels():
@@ -71,10 +91,14 @@ def test_result_rejects_non_rigid_and_bad_labels():
     result = _result(sample)
     scaled = result.object_motion.part_transforms * 1.1
     with pytest.raises(ValidationError, match="non-rigid"):
-        dataclasses.replace(result, object_motion=dataclasses.replace(result.object_motion, part_transforms=scaled))
+        dataclasses.replace(
+            result, object_motion=dataclasses.replace(result.object_motion, part_transforms=scaled)
+        )
     labels = result.object_motion.point_labels + 5
     with pytest.raises(ValidationError, match="outside"):
-        dataclasses.replace(result, object_motion=dataclasses.replace(result.object_motion, point_labels=labels))
+        dataclasses.replace(
+            result, object_motion=dataclasses.replace(result.object_motion, point_labels=labels)
+        )
     with pytest.raises(ValidationError, match="P="):
         result.validate(n_points=3)
 

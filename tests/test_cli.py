@@ -14,7 +14,9 @@ def test_unknown_method_is_a_one_line_user_error(capsys):
 
 
 def test_bad_arguments_exit_2_with_one_line():
-    proc = subprocess.run([sys.executable, "-m", "arthoi_bench.cli.main", "run"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "arthoi_bench.cli.main", "run"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "required" in proc.stderr
 

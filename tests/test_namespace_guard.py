@@ -16,7 +16,9 @@ def test_datasets_is_not_ours_in_this_process():
 
 def test_datasets_is_not_ours_from_another_folder(tmp_path):
     code = "import importlib.util as u; s = u.find_spec('datasets'); print(s.origin if s else None)"
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    ).stdout
     assert str(REPO) not in out
 
 

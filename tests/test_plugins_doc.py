@@ -12,14 +12,39 @@ def test_plugin_example_runs(tmp_path):
     blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
     assert len(blocks) == 1
     (tmp_path / "centroid_shift.py").write_text(blocks[0])
-    env = {"ARTHOI_BENCH_PLUGINS": "centroid_shift:SPEC,arthoi_bench.testing:TOY_DATASET", "PYTHONPATH": str(tmp_path),
-           "PATH": "/usr/bin:/bin"}
+    env = {
+        "ARTHOI_BENCH_PLUGINS": "centroid_shift:SPEC,arthoi_bench.testing:TOY_DATASET",
+        "PYTHONPATH": str(tmp_path),
+        "PATH": "/usr/bin:/bin",
+    }
     base = [sys.executable, "-m", "arthoi_bench.cli.main", "-q"]
-    out = subprocess.run(base + ["ls", "ablations", "--method", "centroid-shift"], env=env, cwd=tmp_path,
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        base + ["ls", "ablations", "--method", "centroid-shift"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "half" in out
-    proc = subprocess.run(base + ["run", "--method", "centroid-shift", "--dataset", "toy", "--out", "runs",
-                                  "--metrics", "rotation_error"], env=env, cwd=tmp_path, capture_output=True, text=True)
+    proc = subprocess.run(
+        base
+        + [
+            "run",
+            "--method",
+            "centroid-shift",
+            "--dataset",
+            "toy",
+            "--out",
+            "runs",
+            "--metrics",
+            "rotation_error",
+        ],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "4 samples run" in proc.stdout
     assert list((tmp_path / "runs" / "toy" / "centroid-shift" / "default").glob("*/scores.json"))

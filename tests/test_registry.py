@@ -12,8 +12,10 @@ from arthoi_bench.testing import DUMMY_METHOD, TOY_DATASET
 def fake_entry_points(monkeypatch):
     """Pretend a third-party package declared entry points (nothing is installed)."""
     table = {
-        "arthoi_bench.methods": [("dummy", "arthoi_bench.testing:DUMMY_METHOD", lambda: DUMMY_METHOD),
-                                 ("broken", "nowhere:X", lambda: (_ for _ in ()).throw(ImportError("no module nowhere")))],
+        "arthoi_bench.methods": [
+            ("dummy", "arthoi_bench.testing:DUMMY_METHOD", lambda: DUMMY_METHOD),
+            ("broken", "nowhere:X", lambda: (_ for _ in ()).throw(ImportError("no module nowhere"))),
+        ],
         "arthoi_bench.datasets": [("toy", "arthoi_bench.testing:TOY_DATASET", lambda: TOY_DATASET)],
         "arthoi_bench.metrics": [],
     }
@@ -55,8 +57,9 @@ def test_builtins_are_registered_as_entry_points():
 
 def test_listing_does_not_import_heavy_modules():
     code = (
-        "import sys; from arthoi_bench.cli.main import main; main(['ls', 'methods']); main(['ls', 'datasets']);"
-        "main(['ls', 'metrics']); heavy = [m for m in ('torch', 'cv2', 'mujoco', 'trimesh', 'matplotlib') if m in sys.modules];"
+        "import sys; from arthoi_bench.cli.main import main;"
+        "main(['ls', 'methods']); main(['ls', 'datasets']); main(['ls', 'metrics']);"
+        "heavy = [m for m in ('torch', 'cv2', 'mujoco', 'trimesh', 'matplotlib') if m in sys.modules];"
         "print('HEAVY', heavy)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

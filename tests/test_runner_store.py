@@ -19,8 +19,21 @@ def toy_plugins(monkeypatch):
 
 
 def _run(tmp_path, *extra):
-    return main(["-q", "run", "--method", "dummy", "--dataset", "toy", "--out", str(tmp_path / "runs"),
-                 "--metrics", "rotation_error", *extra])
+    return main(
+        [
+            "-q",
+            "run",
+            "--method",
+            "dummy",
+            "--dataset",
+            "toy",
+            "--out",
+            str(tmp_path / "runs"),
+            "--metrics",
+            "rotation_error",
+            *extra,
+        ]
+    )
 
 
 def _only_run(tmp_path) -> RunDir:
@@ -84,13 +97,29 @@ def test_eval_rescoring_is_cached_and_equal(tmp_path):
 
 def test_interrupted_run_resumes_to_the_same_scores(tmp_path):
     env = {**os.environ, **PLUGINS}
-    cmd = [sys.executable, "-m", "arthoi_bench.cli.main", "-q", "run", "--method", "dummy", "--dataset", "toy",
-           "--metrics", "rotation_error", "-o", "noise_deg=2", "-o", "sleep_s=0.4"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "arthoi_bench.cli.main",
+        "-q",
+        "run",
+        "--method",
+        "dummy",
+        "--dataset",
+        "toy",
+        "--metrics",
+        "rotation_error",
+        "-o",
+        "noise_deg=2",
+        "-o",
+        "sleep_s=0.4",
+    ]
     # An uninterrupted reference run.
     subprocess.run(cmd + ["--out", str(tmp_path / "ref")], env=env, check=True, capture_output=True)
     # Kill a second run after two samples are stored, then resume it.
-    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "cut")], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cmd + ["--out", str(tmp_path / "cut")], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     results = tmp_path / "cut"
     deadline = time.time() + 60
     while time.time() < deadline and len(list(results.rglob("results/*.json"))) < 2:

@@ -70,7 +70,9 @@ class MethodSpec:
     description: str
     config_cls: type
     run: RunFn
-    ablations: Mapping[str, Ablation] = field(default_factory=lambda: {"full": Ablation("the method as configured")})
+    ablations: Mapping[str, Ablation] = field(
+        default_factory=lambda: {"full": Ablation("the method as configured")}
+    )
     uses_ground_truth: tuple[str, ...] = ()
     capabilities: frozenset[str] = frozenset()
     kind: str = "method"
@@ -105,8 +107,12 @@ class MethodSpec:
         """
         ablation = ablation or self.default_ablation
         if ablation not in self.ablations:
-            raise UserError(f"method '{self.name}' has no ablation '{ablation}'{suggest(ablation, self.ablations)}")
-        config = _apply_overrides(self, self.config_cls(), self.ablations[ablation].overrides, origin="ablation")
+            raise UserError(
+                f"method '{self.name}' has no ablation '{ablation}'{suggest(ablation, self.ablations)}"
+            )
+        config = _apply_overrides(
+            self, self.config_cls(), self.ablations[ablation].overrides, origin="ablation"
+        )
         return _apply_overrides(self, config, overrides or {}, origin="option")
 
     def options_help(self) -> list[tuple[str, str, str]]:

@@ -27,7 +27,8 @@ class MetricRecord:
         params: the parameters used (thresholds etc.).
         values: named scalar values in SI units (None where undefined).
         per_frame: named per-frame series (pooled by aggregation), SI units.
-        status: ``"ok"``, ``"not_applicable"`` (e.g. no joint estimate) or ``"unavailable"`` (e.g. no weights).
+        status: ``"ok"``, ``"not_applicable"`` (e.g. no joint estimate) or ``"unavailable"``
+            (e.g. no weights).
         reason: why a record is not ``"ok"``.
     """
 
@@ -43,16 +44,34 @@ class MetricRecord:
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (one line of ``metrics/<name>@v<N>.jsonl``)."""
         return {
-            "metric": self.metric, "version": self.version, "sample_id": self.sample_id,
-            "params": dict(self.params), "values": dict(self.values),
+            "metric": self.metric,
+            "version": self.version,
+            "sample_id": self.sample_id,
+            "params": dict(self.params),
+            "values": dict(self.values),
             "per_frame": {k: [float(x) for x in v] for k, v in self.per_frame.items()},
-            "status": self.status, "reason": self.reason,
+            "status": self.status,
+            "reason": self.reason,
         }
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> MetricRecord:
         """Inverse of :meth:`to_json`."""
-        return cls(**{k: data[k] for k in ("metric", "version", "sample_id", "params", "values", "per_frame", "status", "reason")})
+        return cls(
+            **{
+                k: data[k]
+                for k in (
+                    "metric",
+                    "version",
+                    "sample_id",
+                    "params",
+                    "values",
+                    "per_frame",
+                    "status",
+                    "reason",
+                )
+            }
+        )
 
 
 @dataclass(frozen=True)

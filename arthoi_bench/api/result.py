@@ -111,11 +111,17 @@ class HOIResult:
             raise ValidationError(f"{where}: field 'fps' must be positive, got {self.fps}")
         motion = self.object_motion
         if motion is not None:
-            check_array(where, "object_motion.part_transforms", motion.part_transforms, ("K", "T", 4, 4), "f", sizes)
+            check_array(
+                where, "object_motion.part_transforms", motion.part_transforms, ("K", "T", 4, 4), "f", sizes
+            )
             check_rigid(where, "object_motion.part_transforms", motion.part_transforms)
-            labels = check_array(where, "object_motion.point_labels", motion.point_labels, ("P",), "iu", sizes)
+            labels = check_array(
+                where, "object_motion.point_labels", motion.point_labels, ("P",), "iu", sizes
+            )
             if len(labels) and (labels.min() < 0 or labels.max() >= sizes["K"]):
-                raise ValidationError(f"{where}: field 'object_motion.point_labels' outside [0, K={sizes['K']})")
+                raise ValidationError(
+                    f"{where}: field 'object_motion.point_labels' outside [0, K={sizes['K']})"
+                )
             if motion.joints and len(motion.joints) != sizes["K"]:
                 raise ValidationError(
                     f"{where}: field 'object_motion.joints' has {len(motion.joints)} entries, K={sizes['K']}"
@@ -161,11 +167,16 @@ class HOIResult:
                 if joint is None:
                     joints_meta.append(None)
                     continue
-                joints_meta.append({"type": joint.joint_type, "axis": joint.axis.tolist(), "pivot": joint.pivot.tolist()})
+                joints_meta.append(
+                    {"type": joint.joint_type, "axis": joint.axis.tolist(), "pivot": joint.pivot.tolist()}
+                )
                 arrays[f"object_motion.joints.{k}.states"] = joint.states
             meta["object_motion"] = {"joints": joints_meta}
         if self.human_motion is not None:
-            meta["human_motion"] = {"body_model": self.human_motion.body_model, "params": list(self.human_motion.params)}
+            meta["human_motion"] = {
+                "body_model": self.human_motion.body_model,
+                "params": list(self.human_motion.params),
+            }
             for name, value in self.human_motion.params.items():
                 arrays[f"human_motion.{name}"] = value
         if self.render is not None:
@@ -189,14 +200,17 @@ class HOIResult:
             raise ValidationError(f"{json_path}: not an HOIResult file (field 'schema' != '{SCHEMA}')")
         if meta.get("schema_version") != SCHEMA_VERSION:
             raise ValidationError(
-                f"{json_path}: field 'schema_version' is {meta.get('schema_version')}, this toolkit reads {SCHEMA_VERSION}"
+                f"{json_path}: field 'schema_version' is {meta.get('schema_version')}, "
+                f"this toolkit reads {SCHEMA_VERSION}"
             )
         arrays = load_npz(npz_path)
         for key, info in meta.get("arrays", {}).items():
             if key not in arrays:
                 raise ValidationError(f"{npz_path}: array '{key}' listed in {json_path.name} is missing")
             if list(arrays[key].shape) != info["shape"] or str(arrays[key].dtype) != info["dtype"]:
-                raise ValidationError(f"{npz_path}: array '{key}' has shape {arrays[key].shape}, json says {info['shape']}")
+                raise ValidationError(
+                    f"{npz_path}: array '{key}' has shape {arrays[key].shape}, json says {info['shape']}"
+                )
         try:
             object_motion = None
             if meta["object_motion"] is not None:
@@ -204,7 +218,9 @@ class HOIResult:
                     None
                     if j is None
                     else JointEstimate(
-                        j["type"], np.asarray(j["axis"], float), np.asarray(j["pivot"], float),
+                        j["type"],
+                        np.asarray(j["axis"], float),
+                        np.asarray(j["pivot"], float),
                         arrays[f"object_motion.joints.{k}.states"],
                     )
                     for k, j in enumerate(meta["object_motion"]["joints"])
@@ -215,13 +231,23 @@ class HOIResult:
             human_motion = None
             if meta["human_motion"] is not None:
                 hm = meta["human_motion"]
-                human_motion = HumanMotion(hm["body_model"], {n: arrays[f"human_motion.{n}"] for n in hm["params"]})
+                human_motion = HumanMotion(
+                    hm["body_model"], {n: arrays[f"human_motion.{n}"] for n in hm["params"]}
+                )
             diagnostics: dict[str, Any] = dict(meta["diagnostics"])
-            diagnostics.update({k[len("diagnostics."):]: v for k, v in arrays.items() if k.startswith("diagnostics.")})
+            diagnostics.update(
+                {k[len("diagnostics.") :]: v for k, v in arrays.items() if k.startswith("diagnostics.")}
+            )
             result = cls(
-                sample_id=meta["sample_id"], method=meta["method"], ablation=meta["ablation"],
-                n_frames=meta["n_frames"], fps=meta["fps"], object_motion=object_motion,
-                human_motion=human_motion, render=arrays.get("render"), timings=meta["timings"],
+                sample_id=meta["sample_id"],
+                method=meta["method"],
+                ablation=meta["ablation"],
+                n_frames=meta["n_frames"],
+                fps=meta["fps"],
+                object_motion=object_motion,
+                human_motion=human_motion,
+                render=arrays.get("render"),
+                timings=meta["timings"],
                 diagnostics=diagnostics,
             )
         except KeyError as exc:

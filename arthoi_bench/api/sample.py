@@ -108,7 +108,7 @@ class CanonicalObject:
 
 @dataclass(frozen=True)
 class Scene:
-    """Static scene: the floor plane ``z = floor_height`` (z-up) and an optional scene mesh (world, metres)."""
+    """Static scene: the floor plane ``z = floor_height`` (z-up) and an optional mesh (world, metres)."""
 
     floor_height: float = 0.0
     mesh_vertices: np.ndarray | None = None
@@ -181,7 +181,9 @@ class GroundTruth:
         if unknown:
             raise ValidationError(f"unknown ground-truth fields {sorted(unknown)}; known: {list(GT_FIELDS)}")
         keep = {name for group in allowed for name in self._FIELD_GROUPS[group]}
-        return GroundTruth(**{f.name: getattr(self, f.name) if f.name in keep else None for f in _gt_fields()})
+        return GroundTruth(
+            **{f.name: getattr(self, f.name) if f.name in keep else None for f in _gt_fields()}
+        )
 
     @property
     def n_parts(self) -> int:
@@ -252,9 +254,13 @@ class Sample:
         sizes["V"] = len(self.canonical_object.vertices)
         if self.pose_prior is not None:
             for name, value in self.pose_prior.params.items():
-                check_array(where, f"pose_prior.params.{name}", value, ("T",) + (None,) * (value.ndim - 1), "f", sizes)
+                check_array(
+                    where, f"pose_prior.params.{name}", value, ("T",) + (None,) * (value.ndim - 1), "f", sizes
+                )
             if self.pose_prior.foot_contacts is not None:
-                check_array(where, "pose_prior.foot_contacts", self.pose_prior.foot_contacts, ("T", 4), "b", sizes)
+                check_array(
+                    where, "pose_prior.foot_contacts", self.pose_prior.foot_contacts, ("T", 4), "b", sizes
+                )
         if self.ground_truth is not None:
             _validate_ground_truth(where, self.ground_truth, sizes)
 
@@ -285,7 +291,9 @@ def _validate_ground_truth(where: str, gt: GroundTruth, sizes: dict[str, int]) -
         if bad:
             raise ValidationError(f"{where}: field 'ground_truth.joint_types' has unknown types {bad}")
         if "K" in sizes and len(gt.joint_types) != sizes["K"]:
-            raise ValidationError(f"{where}: field 'ground_truth.joint_types' has {len(gt.joint_types)} entries, K={sizes['K']}")
+            raise ValidationError(
+                f"{where}: field 'ground_truth.joint_types' has {len(gt.joint_types)} entries, K={sizes['K']}"
+            )
     for name in ("joint_axes", "joint_pivots"):
         if getattr(gt, name) is not None:
             check_array(where, f"ground_truth.{name}", getattr(gt, name), ("K", 3), "f", sizes)

@@ -45,7 +45,7 @@ def check_array(
             f"{where}: field '{name}' has shape {value.shape}, expected {len(shape)} dims {tuple(shape)}"
         )
     sizes = {} if sizes is None else sizes
-    for axis, (got, want) in enumerate(zip(value.shape, shape)):
+    for axis, (got, want) in enumerate(zip(value.shape, shape, strict=True)):
         if want is None:
             continue
         if isinstance(want, str):
@@ -70,6 +70,8 @@ def check_rigid(where: str, name: str, transforms: np.ndarray, tol: float = 1e-4
     rot = transforms[..., :3, :3]
     err = np.abs(rot @ np.swapaxes(rot, -1, -2) - np.eye(3)).max(initial=0.0)
     if err > tol or (np.linalg.det(rot) < 0).any():
-        raise ValidationError(f"{where}: field '{name}' holds non-rigid rotations (orthonormality error {err:.2e})")
+        raise ValidationError(
+            f"{where}: field '{name}' holds non-rigid rotations (orthonormality error {err:.2e})"
+        )
     if np.abs(transforms[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(initial=0.0) > tol:
         raise ValidationError(f"{where}: field '{name}' has a last row other than [0, 0, 0, 1]")

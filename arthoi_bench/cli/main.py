@@ -39,49 +39,91 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run a method on a dataset, store results, score them",
-                         description="Run a method on a dataset into runs/<dataset>/<method>/<ablation>/<run-id>/. "
-                         "A rerun with the same config resumes and skips finished samples.")
+    run = sub.add_parser(
+        "run",
+        help="run a method on a dataset, store results, score them",
+        description="Run a method on a dataset into runs/<dataset>/<method>/<ablation>/<run-id>/. "
+        "A rerun with the same config resumes and skips finished samples.",
+    )
     run.add_argument("--method", "-m", required=True, help="method name (see `arthoi-bench ls methods`)")
-    run.add_argument("--ablation", "-a", default=None,
-                     help="named variant of the method (see `arthoi-bench ls ablations`); default: full/first")
+    run.add_argument(
+        "--ablation",
+        "-a",
+        default=None,
+        help="named variant of the method (see `arthoi-bench ls ablations`); default: full/first",
+    )
     run.add_argument("--dataset", "-d", required=True, help="dataset name (see `arthoi-bench ls datasets`)")
-    run.add_argument("--samples", "-n", default=None,
-                     help="a number N (the first N samples) or comma-separated sample ids; default: all")
+    run.add_argument(
+        "--samples",
+        "-n",
+        default=None,
+        help="a number N (the first N samples) or comma-separated sample ids; default: all",
+    )
     run.add_argument("--seed", type=int, default=0, help="seed of the method's randomness (default 0)")
-    run.add_argument("--data-seed", type=int, default=None,
-                     help="seed of a synthetic dataset's set (default: the dataset's default set)")
-    run.add_argument("--data-root", default=None, help="data root (default: $ARTHOI_DATA, else ~/.cache/arthoi-bench/data)")
+    run.add_argument(
+        "--data-seed",
+        type=int,
+        default=None,
+        help="seed of a synthetic dataset's set (default: the dataset's default set)",
+    )
+    run.add_argument(
+        "--data-root", default=None, help="data root (default: $ARTHOI_DATA, else ~/.cache/arthoi-bench/data)"
+    )
     run.add_argument("--out", default="runs", help="runs root folder (default: ./runs)")
     run.add_argument("--run-id", default=None, help="run folder name (default: cfg-<hash of the config>)")
-    run.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a method config field (repeatable; see `arthoi-bench ls options --method M`)")
+    run.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a method config field (repeatable; see `arthoi-bench ls options --method M`)",
+    )
     run.add_argument("--metrics", default=None, help="comma-separated metric names (default: all registered)")
     run.add_argument("--no-eval", action="store_true", help="store results only; score later with `eval`")
 
-    ev = sub.add_parser("eval", help="(re)score the results of a run folder",
-                        description="Compute metrics for a run folder's stored results and write scores.json.")
+    ev = sub.add_parser(
+        "eval",
+        help="(re)score the results of a run folder",
+        description="Compute metrics for a run folder's stored results and write scores.json.",
+    )
     ev.add_argument("run_dir", help="a run folder (runs/<dataset>/<method>/<ablation>/<run-id>)")
     ev.add_argument("--metrics", default=None, help="comma-separated metric names (default: all registered)")
-    ev.add_argument("--data-root", default=None, help="data root (default: $ARTHOI_DATA, else the one the run used)")
+    ev.add_argument(
+        "--data-root", default=None, help="data root (default: $ARTHOI_DATA, else the one the run used)"
+    )
 
-    rep = sub.add_parser("report", help="build the paper's tables from run folders",
-                         description="Build tables (Markdown, LaTeX booktabs, CSV) and plots from run folders; "
-                         "paper numbers appear as rows labelled 'reported in paper'.")
-    rep.add_argument("run_dirs", nargs="*", default=["runs"], help="run folders or folders holding them (default: runs)")
-    rep.add_argument("--format", choices=("md", "latex", "csv"), default="md", help="format printed to stdout")
-    rep.add_argument("--out", default=None, help="folder for the table files and plots (default: <first run root>/report)")
+    rep = sub.add_parser(
+        "report",
+        help="build the paper's tables from run folders",
+        description="Build tables (Markdown, LaTeX booktabs, CSV) and plots from run folders; "
+        "paper numbers appear as rows labelled 'reported in paper'.",
+    )
+    rep.add_argument(
+        "run_dirs", nargs="*", default=["runs"], help="run folders or folders holding them (default: runs)"
+    )
+    rep.add_argument(
+        "--format", choices=("md", "latex", "csv"), default="md", help="format printed to stdout"
+    )
+    rep.add_argument(
+        "--out", default=None, help="folder for the table files and plots (default: <first run root>/report)"
+    )
 
     ls = sub.add_parser("ls", help="list methods, ablations, datasets, metrics or a method's options")
     ls.add_argument("what", choices=("methods", "ablations", "datasets", "metrics", "options"))
     ls.add_argument("--method", "-m", default=None, help="restrict ablations/options to one method")
 
-    synth = sub.add_parser("synth", help="generate a synthetic dataset on disk",
-                           description="Generate (or reuse the cached) set of a synthetic dataset: "
-                           "`arthoi-bench synth -d D --out DIR` then `ARTHOI_DATA=DIR arthoi-bench run -d D ...`.")
+    synth = sub.add_parser(
+        "synth",
+        help="generate a synthetic dataset on disk",
+        description="Generate (or reuse the cached) set of a synthetic dataset: "
+        "`arthoi-bench synth -d D --out DIR` then `ARTHOI_DATA=DIR arthoi-bench run -d D ...`.",
+    )
     synth.add_argument("--dataset", "-d", required=True, help="synthetic dataset name")
     synth.add_argument("--seed", type=int, default=None, help="set seed (default: the default set)")
-    synth.add_argument("--out", default=None, help="data root to write into (default: $ARTHOI_DATA or the user cache)")
+    synth.add_argument(
+        "--out", default=None, help="data root to write into (default: $ARTHOI_DATA or the user cache)"
+    )
     synth.add_argument("--force", action="store_true", help="regenerate even when a valid cached set exists")
     return parser
 
@@ -112,7 +154,11 @@ def _select_samples(all_ids: list[str], selection: str | None) -> list[str]:
 
 
 def _metric_specs(selection: str | None):
-    names = registry.names("metrics") if selection is None else [n.strip() for n in selection.split(",") if n.strip()]
+    names = (
+        registry.names("metrics")
+        if selection is None
+        else [n.strip() for n in selection.split(",") if n.strip()]
+    )
     return [registry.get_metric(name) for name in names]
 
 
@@ -133,7 +179,11 @@ def _print_scores(scores: dict) -> None:
         for name, value in entry["values"].items():
             shown_value, unit = to_display(value, entry["unit"])
             shown.append(f"{name} {shown_value:.3f}" if shown_value is not None else f"{name} n/a")
-        print(f"  {key:24s} [{to_display(0.0, entry['unit'])[1]}] " + ", ".join(shown) + f"  (n={entry['n_ok']})")
+        print(
+            f"  {key:24s} [{to_display(0.0, entry['unit'])[1]}] "
+            + ", ".join(shown)
+            + f"  (n={entry['n_ok']})"
+        )
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -157,12 +207,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         "dataset": dataset.fingerprint(),
         "uses_ground_truth": list(spec.uses_ground_truth),
     }
-    run = open_run(Path(args.out), identity, {"data_root": str(data_root), "method_kind": spec.kind}, args.run_id)
+    run = open_run(
+        Path(args.out), identity, {"data_root": str(data_root), "method_kind": spec.kind}, args.run_id
+    )
     start = time.perf_counter()
     computed = run_method(spec, ablation, config, dataset, sample_ids, args.seed, run, show_progress=show)
     skipped = len(sample_ids) - len(computed)
-    print(f"{spec.name}/{ablation} on {dataset.name}: {len(computed)} samples run, {skipped} already done "
-          f"({time.perf_counter() - start:.1f} s) -> {run.path}")
+    print(
+        f"{spec.name}/{ablation} on {dataset.name}: {len(computed)} samples run, {skipped} already done "
+        f"({time.perf_counter() - start:.1f} s) -> {run.path}"
+    )
     if metrics:
         scores = evaluate_run(run, dataset, metrics, sample_ids, show_progress=show)
         _print_scores(scores)
@@ -177,11 +231,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
     run = RunDir(Path(args.run_dir))
     config = run.read_config()
     identity = config["identity"]
-    data_root = resolve_data_root(args.data_root) if (args.data_root or _env_data_root()) else Path(config["data_root"])
-    dataset = _open_dataset(identity["dataset"]["name"], data_root, identity["dataset"].get("seed"), False, not args.quiet)
+    data_root = (
+        resolve_data_root(args.data_root)
+        if (args.data_root or _env_data_root())
+        else Path(config["data_root"])
+    )
+    dataset = _open_dataset(
+        identity["dataset"]["name"], data_root, identity["dataset"].get("seed"), False, not args.quiet
+    )
     if dataset.fingerprint() != identity["dataset"]:
-        raise UserError(f"{run.path}: the dataset at {dataset.root} differs from the one this run used "
-                        f"({dataset.fingerprint()} vs {identity['dataset']})")
+        raise UserError(
+            f"{run.path}: the dataset at {dataset.root} differs from the one this run used "
+            f"({dataset.fingerprint()} vs {identity['dataset']})"
+        )
     scores = evaluate_run(run, dataset, _metric_specs(args.metrics), show_progress=not args.quiet)
     print(f"scored {scores['run']['n_samples']} samples -> {run.scores_path}")
     _print_scores(scores)
@@ -233,7 +295,8 @@ def cmd_ls(args: argparse.Namespace) -> int:
         if kind == "methods" and spec.uses_ground_truth:
             mark = f"  [uses GT: {', '.join(spec.uses_ground_truth)}]"
         if kind == "metrics":
-            mark = f"  [{spec.unit}, {'higher' if spec.higher_is_better else 'lower'} is better, v{spec.version}]"
+            direction = "higher" if spec.higher_is_better else "lower"
+            mark = f"  [{spec.unit}, {direction} is better, v{spec.version}]"
         print(f"{name:18s} {spec.description}{mark}")
     return 0
 
@@ -248,7 +311,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     path = spec.generate(root, seed, show_progress=not args.quiet, force=args.force)
     dataset = spec.open(root, seed)
-    print(f"{spec.name} (seed {seed}): {len(dataset.ids())} samples at {path} ({time.perf_counter() - start:.1f} s)")
+    print(
+        f"{spec.name} (seed {seed}): {len(dataset.ids())} samples at {path} "
+        f"({time.perf_counter() - start:.1f} s)"
+    )
     return 0
 
 
@@ -265,7 +331,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; finished samples are kept, rerun the same command to resume", file=sys.stderr)
+        print(
+            f"{PROG}: interrupted; finished samples are kept, rerun the same command to resume",
+            file=sys.stderr,
+        )
         return 130
 
 

@@ -13,7 +13,9 @@ import numpy as np
 from arthoi_bench.geometry.rotations import apply_transform, invert_transform
 
 
-def project_points(points_world: np.ndarray, K: np.ndarray, world2cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def project_points(
+    points_world: np.ndarray, K: np.ndarray, world2cam: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Project world points to pixels.
 
     Args:

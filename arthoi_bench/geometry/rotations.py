@@ -63,7 +63,9 @@ def matrix_to_axis_angle(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sym = (rot + np.eye(3)) / 2.0
     col = np.argmax(np.einsum("...ii->...i", sym), axis=-1)
     axis_from_sym = np.take_along_axis(sym, col[..., None, None].repeat(3, axis=-1), axis=-2)[..., 0, :]
-    axis_from_sym = axis_from_sym * np.sign(np.sum(axis_from_sym * skew_part, axis=-1, keepdims=True) + 1e-300)
+    axis_from_sym = axis_from_sym * np.sign(
+        np.sum(axis_from_sym * skew_part, axis=-1, keepdims=True) + 1e-300
+    )
     use_sym = (angle > np.pi - 1e-3)[..., None]
     axis = np.where(use_sym, axis_from_sym, skew_part)
     norm = np.linalg.norm(axis, axis=-1, keepdims=True)

@@ -9,9 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
+
 from arthoi_bench.api import DatasetError, DatasetSpec, Sample
 from arthoi_bench.api.method import suggest
-from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
 from arthoi_bench.fileio import read_json
 
 NAME = "synth-artic"
@@ -49,8 +50,10 @@ class SyntheticSet:
     def fingerprint(self) -> dict[str, Any]:
         """Name, format and generator versions, seed and manifest digest."""
         return {
-            "name": self.name, "version": str(FORMAT_VERSION),
-            "generator_version": self.manifest.get("generator_version"), "seed": self.seed,
+            "name": self.name,
+            "version": str(FORMAT_VERSION),
+            "generator_version": self.manifest.get("generator_version"),
+            "seed": self.seed,
             "digest": self.manifest.get("digest"),
         }
 
@@ -67,7 +70,7 @@ def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = F
 
 SPEC = DatasetSpec(
     name=NAME,
-    description="Synthetic monocular videos of articulated objects (Meta-World, kitchen and procedural assets) with GT",
+    description="Videos of articulated objects opening (Meta-World, kitchen, procedural assets), with GT",
     version=str(FORMAT_VERSION),
     open=_open,
     generate=_generate,

@@ -68,7 +68,7 @@ MUJOCO_ASSET_NAMES: tuple[str, ...] = (
     "kitchen-hingecabinet",
     "kitchen-slidecabinet",
 )
-INSTALL_HINT = "pip install --no-deps metaworld==3.1.1 gymnasium-robotics==1.4.2"
+INSTALL_HINT = "pip install metaworld==3.1.1 gymnasium-robotics==1.4.2"
 
 # Renderers colour vertices, so long triangle edges would blur a procedural texture: every mesh is
 # split until no edge is longer than this (metres).

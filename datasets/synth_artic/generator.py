@@ -25,17 +25,26 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
+
 from arthoi_bench.fileio import atomic_write_json
 
 GENERATOR_VERSION = "1"
 
 #: The default set: every real asset and every procedural kind once (12 samples).
 DEFAULT_ASSETS: tuple[str, ...] = (
-    "metaworld-door", "metaworld-drawer", "metaworld-laptop",
-    "kitchen-microwave", "kitchen-hingecabinet", "kitchen-slidecabinet",
-    "proc-cabinet", "proc-fridge", "proc-drawer", "proc-microwave", "proc-laptop", "proc-two_door_cabinet",
+    "metaworld-door",
+    "metaworld-drawer",
+    "metaworld-laptop",
+    "kitchen-microwave",
+    "kitchen-hingecabinet",
+    "kitchen-slidecabinet",
+    "proc-cabinet",
+    "proc-fridge",
+    "proc-drawer",
+    "proc-microwave",
+    "proc-laptop",
+    "proc-two_door_cabinet",
 )
 
 PROMPTS = {
@@ -89,7 +98,9 @@ def opening_profile(n_frames: int, rng: np.random.Generator, delay: int = 0) -> 
     first = max(int(round(moving * level)), 3)
     second_start = start + first + pause
     profile = level * ease((t - start) / first)
-    return np.where(t < second_start, profile, level + (1.0 - level) * ease((t - second_start) / (moving - first)))
+    return np.where(
+        t < second_start, profile, level + (1.0 - level) * ease((t - second_start) / (moving - first))
+    )
 
 
 def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: SynthConfig):
@@ -101,7 +112,7 @@ def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: S
     from arthoi_bench.render.raycast import PinholeCamera, intrinsics_from_fov, look_at
 
     corners = []
-    for k, part in enumerate(asset.parts):
+    for k in range(len(asset.parts)):
         for q in (openings[k].min(), openings[k].max(), openings[k][len(openings[k]) // 2]):
             corners.append(asset.posed_mesh(k, q).bounds)
     corners = np.concatenate(corners)
@@ -120,7 +131,9 @@ def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: S
     fov_y = 2 * np.arctan(np.tan(fov_x / 2) * config.height / config.width)
     distance = radius / np.sin(min(fov_x, fov_y) / 2) * rng.uniform(0.75, 0.9)
     # front is -y after placement; turn it by the azimuth about z.
-    direction = np.array([np.sin(azimuth) * np.cos(elevation), -np.cos(azimuth) * np.cos(elevation), np.sin(elevation)])
+    direction = np.array(
+        [np.sin(azimuth) * np.cos(elevation), -np.cos(azimuth) * np.cos(elevation), np.sin(elevation)]
+    )
     eye = centre + distance * direction
     K = intrinsics_from_fov(config.width, config.height, fov_x)
     return PinholeCamera(K, look_at(eye, centre), config.width, config.height), centre, distance
@@ -130,10 +143,11 @@ def build_sample(
     index: int, asset_name: str, seed: int, config: SynthConfig, render_threads: int | None = None
 ) -> dict[str, Any]:
     """Draw and render one sample; returns the arrays and metadata :func:`write_sample` stores."""
+    import trimesh
     from arthoi_bench.datasets.synth_artic.assets import load_asset
+
     from arthoi_bench.render.raycast import RenderPart, SceneRenderer
     from arthoi_bench.render.texture import ProceduralTexture
-    import trimesh
 
     rng = np.random.default_rng([seed, index])
     asset = load_asset(asset_name, rng=np.random.default_rng([seed, index, 1]))
@@ -142,7 +156,9 @@ def build_sample(
     openings = np.zeros((n_parts, n_frames))
     for k in range(1, n_parts):
         part = asset.parts[k]
-        limit = min(part.open_range, MAX_REVOLUTE_OPENING) if part.joint_type == "revolute" else part.open_range
+        limit = (
+            min(part.open_range, MAX_REVOLUTE_OPENING) if part.joint_type == "revolute" else part.open_range
+        )
         final = limit * rng.uniform(0.55, 0.9)
         delay = int(rng.integers(0, n_frames // 4)) if k > 1 else 0
         openings[k] = final * opening_profile(n_frames, rng, delay=delay)
@@ -152,24 +168,43 @@ def build_sample(
     # Canonical = frame 0. Part transforms map canonical points to world at t.
     closed2canonical = [asset.part_transform(k, openings[k, 0]) for k in range(n_parts)]
     canonical_meshes = [asset.posed_mesh(k, openings[k, 0]) for k in range(n_parts)]
-    transforms = np.stack([
-        np.stack([asset.part_transform(k, openings[k, t]) @ np.linalg.inv(closed2canonical[k]) for t in range(n_frames)])
-        for k in range(n_parts)
-    ])
+    transforms = np.stack(
+        [
+            np.stack(
+                [
+                    asset.part_transform(k, openings[k, t]) @ np.linalg.inv(closed2canonical[k])
+                    for t in range(n_frames)
+                ]
+            )
+            for k in range(n_parts)
+        ]
+    )
     # Finest texture wave ≈ 4 pixels at the object's distance: sharp enough to track, no aliasing.
     textures = []
     for part in asset.parts:
         base = np.clip(0.28 + 0.5 * np.clip(part.base_color, 0, 1) + rng.uniform(-0.06, 0.06, 3), 0.2, 0.8)
-        textures.append(ProceduralTexture(seed=int(rng.integers(2**31)), base_color=base,
-                                          feature_scale=max(5.5 * metres_per_pixel, 0.01)))
+        textures.append(
+            ProceduralTexture(
+                seed=int(rng.integers(2**31)),
+                base_color=base,
+                feature_scale=max(5.5 * metres_per_pixel, 0.01),
+            )
+        )
     floor = trimesh.creation.box(extents=[8.0, 8.0, 0.02])
     floor.apply_translation([centre[0], centre[1], -0.01])
     floor_color = rng.uniform(0.35, 0.55) * np.ones(3) + rng.uniform(-0.03, 0.03, 3)
     floor_texture = _ConstantColor(floor_color)  # untextured: only the object needs trackable texture
     floor_label = 255
-    parts = [RenderPart(mesh, tex, k + 1) for k, (mesh, tex) in enumerate(zip(canonical_meshes, textures))]
-    renderer = SceneRenderer(parts + [RenderPart(floor, floor_texture, floor_label)], camera,
-                             supersample=config.supersample, num_threads=render_threads)
+    parts = [
+        RenderPart(mesh, tex, k + 1)
+        for k, (mesh, tex) in enumerate(zip(canonical_meshes, textures, strict=True))
+    ]
+    renderer = SceneRenderer(
+        parts + [RenderPart(floor, floor_texture, floor_label)],
+        camera,
+        supersample=config.supersample,
+        num_threads=render_threads,
+    )
     rgb = np.empty((n_frames, config.height, config.width, 3), np.uint8)
     labels = np.empty((n_frames, config.height, config.width), np.uint8)
     depth = np.empty((n_frames, config.height, config.width), np.float32)
@@ -181,11 +216,15 @@ def build_sample(
     # Canonical geometry: coloured mesh and coloured surface samples (albedo, unshaded).
     vertices = np.concatenate([m.vertices for m in canonical_meshes])
     offsets = np.cumsum([0] + [len(m.vertices) for m in canonical_meshes])
-    faces = np.concatenate([m.faces + o for m, o in zip(canonical_meshes, offsets[:-1])])
+    faces = np.concatenate([m.faces + o for m, o in zip(canonical_meshes, offsets[:-1], strict=True)])
     vertex_labels = np.repeat(np.arange(n_parts), [len(m.vertices) for m in canonical_meshes])
-    vertex_colors = np.concatenate([_to_uint8(tex(m.vertices)) for m, tex in zip(canonical_meshes, textures)])
+    vertex_colors = np.concatenate(
+        [_to_uint8(tex(m.vertices)) for m, tex in zip(canonical_meshes, textures, strict=True)]
+    )
     combined = trimesh.Trimesh(vertices, faces, process=False)
-    points, face_index = trimesh.sample.sample_surface(combined, config.n_points, seed=int(rng.integers(2**31)))
+    points, face_index = trimesh.sample.sample_surface(
+        combined, config.n_points, seed=int(rng.integers(2**31))
+    )
     face_part = vertex_labels[faces[:, 0]]
     point_labels = face_part[face_index]
     point_colors = np.empty((len(points), 3), np.uint8)
@@ -199,21 +238,41 @@ def build_sample(
         "camera": {"K": camera.K.tolist(), "world2cam": camera.world2cam.tolist()},
         "scene": {"floor_height": 0.0},
         "parts": [
-            {"name": p.name, "joint_type": p.joint_type,
-             "axis": p.axis.tolist(), "pivot": (closed2canonical[k][:3, :3] @ p.pivot + closed2canonical[k][:3, 3]).tolist(),
-             "open_range": float(p.open_range)}
+            {
+                "name": p.name,
+                "joint_type": p.joint_type,
+                "axis": p.axis.tolist(),
+                "pivot": (closed2canonical[k][:3, :3] @ p.pivot + closed2canonical[k][:3, 3]).tolist(),
+                "open_range": float(p.open_range),
+            }
             for k, p in enumerate(asset.parts)
         ],
-        "provenance": {"dataset": "synth-artic", "generator_version": GENERATOR_VERSION, "seed": seed,
-                       "index": index, "asset": asset.name, "category": asset.category, "source": asset.source},
+        "provenance": {
+            "dataset": "synth-artic",
+            "generator_version": GENERATOR_VERSION,
+            "seed": seed,
+            "index": index,
+            "asset": asset.name,
+            "category": asset.category,
+            "source": asset.source,
+        },
     }
     return {
-        "meta": meta, "rgb": rgb, "labels": labels, "depth": depth,
-        "mesh_vertices": vertices, "mesh_faces": faces, "mesh_colors": vertex_colors,
-        "points": points, "point_colors": point_colors, "point_normals": combined.face_normals[face_index],
+        "meta": meta,
+        "rgb": rgb,
+        "labels": labels,
+        "depth": depth,
+        "mesh_vertices": vertices,
+        "mesh_faces": faces,
+        "mesh_colors": vertex_colors,
+        "points": points,
+        "point_colors": point_colors,
+        "point_normals": combined.face_normals[face_index],
         "ground_truth": {
-            "part_transforms": transforms, "joint_states": openings,
-            "point_part_labels": point_labels.astype(np.int16), "vertex_part_labels": vertex_labels.astype(np.int16),
+            "part_transforms": transforms,
+            "joint_states": openings,
+            "point_part_labels": point_labels.astype(np.int16),
+            "vertex_part_labels": vertex_labels.astype(np.int16),
         },
     }
 
@@ -235,8 +294,12 @@ def _write_one(job: tuple[int, str, int, SynthConfig, Path]) -> dict[str, Any]:
     data = build_sample(index, asset_name, seed, config, render_threads=1)
     meta = data.pop("meta")
     write_sample(folder / meta["id"], meta, **data)
-    return {"id": meta["id"], "asset": asset_name, "category": meta["provenance"]["category"],
-            "n_frames": int(data["rgb"].shape[0])}
+    return {
+        "id": meta["id"],
+        "asset": asset_name,
+        "category": meta["provenance"]["category"],
+        "n_frames": int(data["rgb"].shape[0]),
+    }
 
 
 def set_folder(root: Path, name: str, seed: int) -> Path:
@@ -255,12 +318,20 @@ def is_complete(folder: Path) -> bool:
         manifest = read_json(path)
     except Exception:  # a corrupt manifest means an incomplete set: regenerate
         return False
-    return manifest.get("generator_version") == GENERATOR_VERSION and manifest.get("format_version") == FORMAT_VERSION
+    return (
+        manifest.get("generator_version") == GENERATOR_VERSION
+        and manifest.get("format_version") == FORMAT_VERSION
+    )
 
 
 def generate_set(
-    root: Path, seed: int, name: str = "synth-artic", config: SynthConfig = SynthConfig(),
-    show_progress: bool = True, force: bool = False, workers: int | None = None,
+    root: Path,
+    seed: int,
+    name: str = "synth-artic",
+    config: SynthConfig = SynthConfig(),
+    show_progress: bool = True,
+    force: bool = False,
+    workers: int | None = None,
 ) -> Path:
     """Generate a set into ``<root>/<name>/seed-<seed>`` unless a complete one is cached there.
 
@@ -296,11 +367,17 @@ def generate_set(
     else:
         # One process per core; each renders and writes whole samples (the renderer's Python-side
         # shading is single-threaded, so processes scale where threads do not).
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        ) as pool:
             entries = list(progress_bar(pool.map(_write_one, jobs), description, len(jobs), show_progress))
     manifest = {
-        "dataset": name, "format_version": FORMAT_VERSION, "generator_version": GENERATOR_VERSION, "seed": seed,
-        "config": dataclasses.asdict(config), "samples": entries,
+        "dataset": name,
+        "format_version": FORMAT_VERSION,
+        "generator_version": GENERATOR_VERSION,
+        "seed": seed,
+        "config": dataclasses.asdict(config),
+        "samples": entries,
         "generation_seconds": round(time.perf_counter() - start, 1),
     }
     manifest["digest"] = manifest_digest(manifest)

@@ -96,9 +96,15 @@ def write_sample(
     Args:
         folder: the sample folder.
         meta: JSON-able metadata (see module docstring); ``n_frames`` etc. are added here.
-        rgb: (T, H, W, 3) uint8. labels: (T, H, W) uint8. depth: (T, H, W) float metres.
-        mesh_vertices: (V, 3); mesh_faces: (F, 3); mesh_colors: (V, 3) uint8.
-        points, point_colors, point_normals: (P, 3) each.
+        rgb: (T, H, W, 3) uint8 frames.
+        labels: (T, H, W) uint8 part labels.
+        depth: (T, H, W) float camera-z depth, metres.
+        mesh_vertices: (V, 3) canonical mesh vertices, metres.
+        mesh_faces: (F, 3) vertex indices.
+        mesh_colors: (V, 3) uint8.
+        points: (P, 3) canonical surface samples, metres.
+        point_colors: (P, 3) uint8.
+        point_normals: (P, 3) unit normals.
         ground_truth: arrays for ``ground_truth.npz``.
     """
     import trimesh
@@ -141,7 +147,8 @@ def read_sample(folder: Path) -> Sample:
     try:
         if meta["format"] != FORMAT or meta["format_version"] != FORMAT_VERSION:
             raise DatasetError(
-                f"{meta_path}: format {meta['format']} v{meta['format_version']} is not {FORMAT} v{FORMAT_VERSION}"
+                f"{meta_path}: format {meta['format']} v{meta['format_version']} "
+                f"is not {FORMAT} v{FORMAT_VERSION}"
             )
         n_frames, width, height = int(meta["n_frames"]), int(meta["width"]), int(meta["height"])
         camera = Camera(

@@ -73,6 +73,10 @@ class Oracle3DConfig:
     min_inliers: int = field(
         default=12, metadata={"help": "fewer inliers keep the previous frame's transform"}
     )
+    occlusion_margin_px: int = field(
+        default=0,
+        metadata={"help": "drop a track when another label comes within this many pixels of it (0: on it)"},
+    )
     reseed_fraction: float = field(
         default=0.5,
         metadata={"help": "re-detect points when fewer than this share of a part's initial tracks survive"},
@@ -113,22 +117,43 @@ class _PartTracks:
 
 
 def _lift(
-    pixels: np.ndarray, depth_map: np.ndarray, label_map: np.ndarray, label: int, camera: Camera
+    pixels: np.ndarray, depth_map: np.ndarray, part_mask: np.ndarray, camera: Camera
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World points of tracked pixels from a depth map.
 
+    Args:
+        pixels: (M, 2) pixel coordinates (u, v).
+        depth_map: (H, W) GT depth, metres.
+        part_mask: (H, W) bool, where the point's part may be (see :func:`_clear_of_others`).
+        camera: the camera.
+
     Returns:
-        ``world`` (M, 3) (undefined where not ``valid``), ``valid`` (M,) finite depth on the right part,
-        ``on_part`` (M,) the pixel nearest to the point carries ``label``.
+        ``world`` (M, 3) (undefined where not ``valid``), ``valid`` (M,) on the part with a finite
+        depth, ``on_part`` (M,) the pixel nearest to the point is in ``part_mask``.
     """
-    height, width = label_map.shape
+    height, width = part_mask.shape
     cols = np.clip(np.rint(pixels[:, 0]).astype(int), 0, width - 1)
     rows = np.clip(np.rint(pixels[:, 1]).astype(int), 0, height - 1)
-    on_part = label_map[rows, cols] == label
+    on_part = part_mask[rows, cols]
     depth = sample_depth_bilinear(depth_map, pixels)
     valid = on_part & np.isfinite(depth)
     world = backproject_pixels(pixels, np.where(valid, depth, 1.0), camera.K, camera.world2cam)
     return world, valid, on_part
+
+
+def _clear_of_others(label_map: np.ndarray, label: int, margin_px: int) -> np.ndarray:
+    """(H, W) bool: pixels of ``label`` with no pixel of another label within ``margin_px``.
+
+    The background (label 0) counts as "other" only when it is an occluder, which the labels cannot
+    tell, so it counts always: a margin is a trade of border points for safety against occluders.
+    """
+    mask = label_map == label
+    if margin_px <= 0:
+        return mask
+    import cv2
+
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+    return cv2.erode(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_REPLICATE).astype(bool)
 
 
 def _residuals(transforms: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -277,7 +302,7 @@ def _init_part(obs: _Observations, label: int, config: Oracle3DConfig) -> _PartT
         obs.part_masks[0] == label, obs.gray[0], config.max_points_per_part,
         min_distance=config.min_distance_px, erode_px=config.mask_erode_px,
     )  # fmt: skip
-    world, valid, _ = _lift(pixels, obs.depth[0], obs.part_masks[0], label, obs.camera)
+    world, valid, _ = _lift(pixels, obs.depth[0], obs.part_masks[0] == label, obs.camera)
     n_valid = int(valid.sum())
     return _PartTracks(world[valid], pixels[valid], np.zeros(n_valid, dtype=np.int64), n_valid)
 
@@ -301,7 +326,8 @@ def _advance_part(
     moved, ok = tracker.step(obs.gray[t - 1], obs.gray[t], part.pixels)
     part.pixels = moved
     part.keep(ok)
-    world, valid, on_part = _lift(part.pixels, obs.depth[t], obs.part_masks[t], label, obs.camera)
+    clear = _clear_of_others(obs.part_masks[t], label, config.occlusion_margin_px)
+    world, valid, on_part = _lift(part.pixels, obs.depth[t], clear, obs.camera)
     # A track that lands on another part (or the background) was occluded or drifted: drop it.
     part.keep(on_part)
     world, valid = world[on_part], valid[on_part]
@@ -341,7 +367,7 @@ def _reseed(
     pixels = _detect(obs.part_masks[t] == label, obs.gray[t], part.pixels, n_max, config)
     if len(pixels) == 0:
         return 0
-    world, valid, _ = _lift(pixels, obs.depth[t], obs.part_masks[t], label, obs.camera)
+    world, valid, _ = _lift(pixels, obs.depth[t], obs.part_masks[t] == label, obs.camera)
     canonical = apply_transform(invert_transform(canonical2world), world[valid])
     part.canonical = np.concatenate([part.canonical, canonical])
     part.pixels = np.concatenate([part.pixels, pixels[valid]])
