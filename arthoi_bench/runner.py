@@ -185,6 +185,7 @@ def evaluate_run(
             "version": spec.version,
             "unit": spec.unit,
             "higher_is_better": spec.higher_is_better,
+            "value_units": dict(spec.value_units),
             "params": dict(spec.params),
             "n_ok": len(ok),
             "n_total": len(chosen),

@@ -484,11 +484,13 @@ AXIS_ERROR = MetricSpec(
         "ArtGS-style joint errors of each matched GT moving part: axis-direction angle min(θ, π−θ) in rad, "
         "axis-line distance (revolute) in m, joint-type accuracy as a ratio; means over parts and samples."
     ),
-    unit="mixed (axis_angle rad, axis_distance m, type_accuracy ratio)",
+    unit="rad",
     higher_is_better=False,
     requires=("result.object_motion", "gt.part_transforms", "gt.part_labels", "gt.joints"),
     params={},
     evaluate=evaluate_axis_error,
     aggregate=aggregate_axis_error,
     headline=("axis_angle", "axis_distance", "type_accuracy"),
+    # type_accuracy is a ratio where higher is better; the angle and distance are errors.
+    value_units={"axis_distance": "m", "type_accuracy": "ratio", "match_iou": "ratio"},
 )

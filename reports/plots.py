@@ -92,7 +92,7 @@ def plot_rotation_error_per_frame(
             label = f"{info['method']}{gt_mark} / {info['ablation']} ({info['dataset']}, {info['run_id']})"
             color = f"C{drawn % 10}"
             axes.plot(frames, mean_deg, color=color, label=label, linewidth=1.5)
-            band = (mean_deg - std_deg, mean_deg + std_deg)
+            band = (np.maximum(mean_deg - std_deg, 0.0), mean_deg + std_deg)  # errors are non-negative
             axes.fill_between(frames, *band, color=color, alpha=0.2, linewidth=0)
             drawn += 1
         if drawn:

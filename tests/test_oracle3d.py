@@ -47,8 +47,12 @@ class FakeRunContext:
         yield from iterable
 
 
-def make_door_sample() -> Sample:
-    """A textured cabinet (part 0) and its door (part 1) opening 0 → 40° over 20 frames at 128×96."""
+def make_door_sample(occluder: bool = False) -> Sample:
+    """A textured cabinet (part 0) and its door (part 1) opening 0 → 40° over 20 frames at 128×96.
+
+    With ``occluder`` a textured pole (standing in for a person; label 0 in the part masks, the human
+    mask in ``masks``) sweeps between camera and object, so every frame-0 track is covered at some point.
+    """
     base = trimesh.creation.box(extents=(0.5, 0.4, 0.6))
     base.apply_translation((0.0, 0.0, 0.3))
     door = trimesh.creation.box(extents=(0.48, 0.02, 0.56))
@@ -63,6 +67,12 @@ def make_door_sample() -> Sample:
     world2cam = look_at((-0.6, -1.6, 1.0), (0.0, 0.0, 0.3))
     pairs = zip(meshes, textures, strict=True)
     parts = [RenderPart(mesh, texture, label=k + 1) for k, (mesh, texture) in enumerate(pairs)]
+    if occluder:
+        pole = trimesh.creation.box(extents=(0.12, 0.04, 0.9))
+        pole.apply_translation((0.0, -0.6, 0.45))
+        parts.append(
+            RenderPart(pole, ProceduralTexture(seed=3, base_color=(0.6, 0.6, 0.3), feature_scale=0.04), 3)
+        )
     renderer = SceneRenderer(
         parts,
         PinholeCamera(K, world2cam, WIDTH, HEIGHT),
@@ -72,8 +82,14 @@ def make_door_sample() -> Sample:
     part_transforms = np.zeros((2, N_FRAMES, 4, 4))
     part_transforms[0] = np.eye(4)
     part_transforms[1] = [revolute_transform(HINGE_AXIS, HINGE_PIVOT, a) for a in angles]
-    frames = [renderer.render(list(part_transforms[:, t])) for t in range(N_FRAMES)]
+    pole_x = np.linspace(-0.45, 0.25, N_FRAMES)  # metres; left of the cabinet to past the door's middle
+    pole_transforms = [make_transform(np.eye(3), (x, 0.0, 0.0)) for x in pole_x] if occluder else []
+    frames = [
+        renderer.render(list(part_transforms[:, t]) + pole_transforms[t : t + 1]) for t in range(N_FRAMES)
+    ]
     labels = np.stack([f.labels for f in frames])
+    human = labels == 3
+    labels[human] = 0
 
     points, normals, colours, point_labels = [], [], [], []
     for k, (mesh, texture) in enumerate(zip(meshes, textures, strict=True)):
@@ -108,7 +124,7 @@ def make_door_sample() -> Sample:
         video=np.stack([f.rgb for f in frames]),
         fps=30.0,
         camera=Camera(K, world2cam, WIDTH, HEIGHT),
-        masks=Masks(object=labels > 0),
+        masks=Masks(object=labels > 0, human=human if occluder else None),
         canonical_object=canonical,
         ground_truth=ground_truth,
     )
@@ -117,6 +133,17 @@ def make_door_sample() -> Sample:
 @pytest.fixture(scope="module")
 def door_sample() -> Sample:
     return make_door_sample()
+
+
+@pytest.fixture(scope="module")
+def occluded_door_sample() -> Sample:
+    return make_door_sample(occluder=True)
+
+
+def _rotation_errors_deg(result: HOIResult, sample: Sample) -> np.ndarray:
+    """(K, T) geodesic errors of the estimated part rotations, degrees."""
+    estimate = result.object_motion.part_transforms[..., :3, :3]
+    return np.rad2deg(geodesic_angle(estimate, sample.ground_truth.part_transforms[..., :3, :3]))
 
 
 @pytest.fixture(scope="module")
@@ -134,7 +161,7 @@ def test_oracle_recovers_door_rotation(door_sample, oracle_result):
     estimate = result.object_motion.part_transforms
     assert estimate.shape == (2, N_FRAMES, 4, 4)
     np.testing.assert_allclose(estimate[:, 0], np.broadcast_to(np.eye(4), (2, 4, 4)))
-    error_deg = np.rad2deg(geodesic_angle(estimate[..., :3, :3], gt.part_transforms[..., :3, :3]))
+    error_deg = _rotation_errors_deg(result, door_sample)
     assert error_deg.mean() < 2.0, error_deg.mean(axis=1)
     assert error_deg[1].max() < 2.0  # the door in every frame
     assert error_deg[0].max() < 2.0  # the cabinet stays put
@@ -164,6 +191,17 @@ def test_oracle_joint_labels_and_diagnostics(door_sample, oracle_result):
     assert all(0.5 < s <= 1.0 for s in diagnostics["track_survival"])
     assert any("survival" in m for m in ctx.messages)
     assert result.method == "oracle-3d" and result.ablation == "default"
+
+
+def test_oracle_reseeds_when_an_occluder_sweeps_over_every_track(occluded_door_sample):
+    sample = occluded_door_sample.for_method(ORACLE.uses_ground_truth)
+    result = ORACLE.run(sample, ORACLE.resolve_config(), FakeRunContext(seed=1))
+    diagnostics = result.diagnostics
+    assert max(diagnostics["track_survival"]) < 0.2  # (almost) no frame-0 track made it to the end…
+    assert (diagnostics["reseeded"].sum(axis=1) > 0).all()  # …so both parts were re-seeded
+    error_deg = _rotation_errors_deg(result, occluded_door_sample)
+    assert error_deg.mean() < 2.0, error_deg.mean(axis=1)
+    assert error_deg[1].max() < 2.5
 
 
 def test_oracle_result_round_trips(tmp_path, door_sample, oracle_result):

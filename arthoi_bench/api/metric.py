@@ -88,6 +88,7 @@ class MetricSpec:
         evaluate: ``evaluate(result, sample, params) -> MetricRecord`` (sample carries ground truth).
         aggregate: ``aggregate(records) -> {key: value}`` over the ``"ok"`` records of a run.
         headline: the aggregated keys reports show, in order.
+        value_units: SI units of aggregated keys whose unit is not ``unit`` (e.g. a count or a ratio).
     """
 
     name: str
@@ -100,6 +101,11 @@ class MetricSpec:
     evaluate: Callable[[HOIResult, Sample, Mapping[str, Any]], MetricRecord]
     aggregate: Callable[[Sequence[MetricRecord]], dict[str, float | None]]
     headline: tuple[str, ...] = ()
+    value_units: Mapping[str, str] = field(default_factory=dict)
+
+    def unit_of(self, key: str) -> str:
+        """SI unit of one aggregated value."""
+        return self.value_units.get(key, self.unit)
 
     @property
     def key(self) -> str:

@@ -37,10 +37,16 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Conventions: docs/conventions.md. Plugins: docs/plugins.md. Data formats: docs/datasets.md.",
     )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
+    # Also accepted after the subcommand (`arthoi-bench run -q ...`); SUPPRESS keeps the top-level value.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--quiet", "-q", action="store_true", default=argparse.SUPPRESS, help="no progress bars"
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
 
     run = sub.add_parser(
         "run",
+        parents=[common],
         help="run a method on a dataset, store results, score them",
         description="Run a method on a dataset into runs/<dataset>/<method>/<ablation>/<run-id>/. "
         "A rerun with the same config resumes and skips finished samples.",
@@ -84,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser(
         "eval",
+        parents=[common],
         help="(re)score the results of a run folder",
         description="Compute metrics for a run folder's stored results and write scores.json.",
     )
@@ -95,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser(
         "report",
+        parents=[common],
         help="build the paper's tables from run folders",
         description="Build tables (Markdown, LaTeX booktabs, CSV) and plots from run folders; "
         "paper numbers appear as rows labelled 'reported in paper'.",
@@ -109,12 +117,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default=None, help="folder for the table files and plots (default: <first run root>/report)"
     )
 
-    ls = sub.add_parser("ls", help="list methods, ablations, datasets, metrics or a method's options")
+    ls = sub.add_parser(
+        "ls", parents=[common], help="list methods, ablations, datasets, metrics or a method's options"
+    )
     ls.add_argument("what", choices=("methods", "ablations", "datasets", "metrics", "options"))
     ls.add_argument("--method", "-m", default=None, help="restrict ablations/options to one method")
 
     synth = sub.add_parser(
         "synth",
+        parents=[common],
         help="generate a synthetic dataset on disk",
         description="Generate (or reuse the cached) set of a synthetic dataset: "
         "`arthoi-bench synth -d D --out DIR` then `ARTHOI_DATA=DIR arthoi-bench run -d D ...`.",
@@ -173,17 +184,14 @@ def _open_dataset(name: str, data_root: Path, seed: int | None, generate: bool, 
 def _print_scores(scores: dict) -> None:
     for key, entry in scores["metrics"].items():
         if entry["status"] != "ok":
-            print(f"  {key:24s} n/a ({entry['reason']})")
+            print(f"  {key:22s} n/a ({entry['reason']})")
             continue
         shown = []
         for name, value in entry["values"].items():
-            shown_value, unit = to_display(value, entry["unit"])
-            shown.append(f"{name} {shown_value:.3f}" if shown_value is not None else f"{name} n/a")
-        print(
-            f"  {key:24s} [{to_display(0.0, entry['unit'])[1]}] "
-            + ", ".join(shown)
-            + f"  (n={entry['n_ok']})"
-        )
+            shown_value, unit = to_display(value, entry.get("value_units", {}).get(name, entry["unit"]))
+            unit = "" if unit in ("count", "") else f" {unit}"
+            shown.append(f"{name} {shown_value:.3g}{unit}" if shown_value is not None else f"{name} n/a")
+        print(f"  {key:22s} " + ", ".join(shown) + f"  (n={entry['n_ok']})")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

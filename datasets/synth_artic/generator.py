@@ -59,6 +59,7 @@ PROMPTS = {
 }
 
 MAX_REVOLUTE_OPENING = np.deg2rad(100.0)  # beyond this a door leaf turns edge-on to most cameras
+MAX_TWO_DOOR_OPENING = np.deg2rad(70.0)  # one camera must see both leaves' outer faces
 
 
 @dataclass(frozen=True)
@@ -103,12 +104,35 @@ def opening_profile(n_frames: int, rng: np.random.Generator, delay: int = 0) -> 
     )
 
 
-def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: SynthConfig):
-    """Pick a camera that keeps the whole motion in view and the moving parts visible.
+def camera_direction(asset, rng: np.random.Generator) -> tuple[float, float]:
+    """Azimuth (from the front, about +z) and elevation of a camera that keeps the moving parts visible.
 
-    The azimuth is turned towards the free edge of a vertical-hinged door (so its inner face is seen,
-    not its edge) and the camera is raised for drawers and lids.
+    The surface a tracker follows is the one seen in frame 0, so the camera must keep it facing the
+    camera through the whole opening. With a door's outer normal turning by θ and the camera turned by
+    a from the front, the face stays visible while θ − a < 90° when the camera sits on the hinge side,
+    but only while θ + a < 90° on the free-edge side: so side-hinged doors are viewed from the hinge
+    side. A lid hinged at the back (laptop) turns its outer face backwards: it is viewed from behind
+    and above, where it stays visible up to about 140°. Two-door cabinets are viewed nearly head-on;
+    their openings are capped (see ``MAX_TWO_DOOR_OPENING``). Drawers are viewed from the front, raised.
+
+    Returns:
+        (azimuth, elevation) in radians.
     """
+    deg = np.deg2rad
+    first = asset.parts[1]
+    vertical_hinge = first.joint_type == "revolute" and abs(first.axis[2]) > 0.9
+    if vertical_hinge and asset.num_moving == 1:
+        hinge_side = np.sign(first.pivot[0] - first.mesh.centroid[0]) or 1.0
+        return hinge_side * rng.uniform(deg(20), deg(40)), rng.uniform(deg(12), deg(32))
+    if first.joint_type == "revolute" and not vertical_hinge:
+        return rng.choice([-1.0, 1.0]) * rng.uniform(deg(130), deg(165)), rng.uniform(deg(25), deg(45))
+    if vertical_hinge:
+        return rng.uniform(-deg(5), deg(5)), rng.uniform(deg(12), deg(30))
+    return rng.choice([-1.0, 1.0]) * rng.uniform(deg(5), deg(30)), rng.uniform(deg(20), deg(40))
+
+
+def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: SynthConfig):
+    """Pick a camera that keeps the whole motion in view and the moving parts visible."""
     from arthoi_bench.render.raycast import PinholeCamera, intrinsics_from_fov, look_at
 
     corners = []
@@ -119,14 +143,7 @@ def _camera_for(asset, openings: np.ndarray, rng: np.random.Generator, config: S
     low, high = corners.min(0), corners.max(0)
     centre = 0.5 * (low + high)
     radius = 0.5 * np.linalg.norm(high - low)
-    first = asset.parts[1]
-    if first.joint_type == "revolute" and abs(first.axis[2]) > 0.9 and asset.num_moving == 1:
-        side = np.sign(first.mesh.centroid[0] - first.pivot[0]) or 1.0
-        azimuth = side * rng.uniform(np.deg2rad(20), np.deg2rad(40))
-        elevation = rng.uniform(np.deg2rad(12), np.deg2rad(32))
-    else:
-        azimuth = rng.choice([-1.0, 1.0]) * rng.uniform(np.deg2rad(5), np.deg2rad(30))
-        elevation = rng.uniform(np.deg2rad(20), np.deg2rad(40))
+    azimuth, elevation = camera_direction(asset, rng)
     fov_x = rng.uniform(np.deg2rad(45), np.deg2rad(60))
     fov_y = 2 * np.arctan(np.tan(fov_x / 2) * config.height / config.width)
     distance = radius / np.sin(min(fov_x, fov_y) / 2) * rng.uniform(0.75, 0.9)

@@ -6,19 +6,22 @@ k (label ``1 + k`` in ``part_masks``; part 0 is the static base):
 1. frame 0: corners on the part's mask (``sample_track_points``), lifted with the depth map to world
    points — frame 0 *is* the canonical frame, so these are the points' canonical positions;
 2. every following frame: Lucas–Kanade one step with a forward–backward check, lift the survivors
-   with that frame's depth, and drop tracks that land on another part's label (occlusion or drift);
+   with that frame's depth, and drop tracks that land on — or within ``occlusion_margin_px`` of —
+   another label (occlusion, or drift onto another part);
 3. the canonical → world transform of the frame by RANSAC over minimal 3-point Kabsch fits (plus the
    previous frame's transform as one more hypothesis), MSAC scoring with a metric inlier threshold and
    two refits on the inliers; with too few inliers the previous transform is kept (recorded);
 4. when fewer than ``reseed_fraction`` of the part's initial tracks survive, new corners are detected
    on the part's current mask away from the surviving tracks, lifted, and given canonical positions
-   through the inverse of the frame's estimate, so the chain of estimates keeps enough support.
+   through the inverse of the frame's estimate, so the chain of estimates keeps enough support. A part
+   left with too few tracks to ever fit again is re-anchored the same way on its carried-over pose.
 
-Canonical surface points are labelled by visibility: a point that projects onto a pixel of part k at
-the depth the GT depth map shows (within ``label_depth_tolerance_m``) votes for k — at frame 0, and by
-default at every frame after moving it with part k's estimate, so surfaces hidden at frame 0 (behind a
-closed door) are labelled once they are seen. Points that never get a vote take the label of the
-nearest voted point in 3D. Joints come from :func:`fit_joint` on each moving part's transforms.
+Canonical surface points are labelled by visibility: a point that faces the camera and projects onto
+a pixel of part k at the depth the GT depth map shows (within ``label_depth_tolerance_m``) votes for
+k — at frame 0, and by default at every frame after moving it with part k's estimate, so surfaces
+hidden at frame 0 are labelled once they are seen. Points never seen take the label of the nearest
+seen point in 3D (a guess: the cabinet front behind a closed door gets the door's label).
+Joints come from :func:`fit_joint` on each moving part's transforms.
 
 Only numpy and the toolkit's light modules are imported at module level; OpenCV and SciPy are
 imported by the functions that use them, so listing methods stays cheap.
@@ -74,8 +77,11 @@ class Oracle3DConfig:
         default=12, metadata={"help": "fewer inliers keep the previous frame's transform"}
     )
     occlusion_margin_px: int = field(
-        default=0,
-        metadata={"help": "drop a track when another label comes within this many pixels of it (0: on it)"},
+        default=2,
+        metadata={
+            "help": "drop a track when another label comes within this many pixels (its LK window is being "
+            "covered); detection keeps this far from other labels too"
+        },
     )
     reseed_fraction: float = field(
         default=0.5,
@@ -142,10 +148,11 @@ def _lift(
 
 
 def _clear_of_others(label_map: np.ndarray, label: int, margin_px: int) -> np.ndarray:
-    """(H, W) bool: pixels of ``label`` with no pixel of another label within ``margin_px``.
+    """(H, W) bool: pixels of ``label`` at least ``margin_px`` from every pixel of another label.
 
-    The background (label 0) counts as "other" only when it is an occluder, which the labels cannot
-    tell, so it counts always: a margin is a trade of border points for safety against occluders.
+    Labels cannot tell a still silhouette edge from an occluder sliding over the LK window, so every
+    other label (other parts, background, a human) counts: the margin trades border points for tracks
+    that were not dragged along by an occluder's edge.
     """
     mask = label_map == label
     if margin_px <= 0:
@@ -200,8 +207,8 @@ def ransac_kabsch(
         return None, np.zeros(n_points, dtype=bool)
     residuals = _residuals(np.stack(hypotheses), src, dst)
     cost = np.minimum(residuals, threshold_m) ** 2
-    best = hypotheses[int(np.argmin(cost.sum(axis=1)))]
-    inliers = residuals[int(np.argmin(cost.sum(axis=1)))] < threshold_m
+    winner = int(np.argmin(cost.sum(axis=1)))
+    best, inliers = hypotheses[winner], residuals[winner] < threshold_m
     for _ in range(2):
         if inliers.sum() < 3:
             break
@@ -222,7 +229,11 @@ def _detect(
     for u, v in np.rint(existing).astype(int):
         cv2.circle(region, (int(u), int(v)), radius, 0, thickness=-1)
     return sample_track_points(
-        region.astype(bool), gray, n_max, min_distance=config.min_distance_px, erode_px=config.mask_erode_px
+        region.astype(bool),
+        gray,
+        n_max,
+        min_distance=config.min_distance_px,
+        erode_px=max(config.mask_erode_px, config.occlusion_margin_px),
     )
 
 
@@ -300,7 +311,7 @@ def _init_part(obs: _Observations, label: int, config: Oracle3DConfig) -> _PartT
 
     pixels = sample_track_points(
         obs.part_masks[0] == label, obs.gray[0], config.max_points_per_part,
-        min_distance=config.min_distance_px, erode_px=config.mask_erode_px,
+        min_distance=config.min_distance_px, erode_px=max(config.mask_erode_px, config.occlusion_margin_px),
     )  # fmt: skip
     world, valid, _ = _lift(pixels, obs.depth[0], obs.part_masks[0] == label, obs.camera)
     n_valid = int(valid.sum())
@@ -436,6 +447,10 @@ def run(sample: Sample, config: Oracle3DConfig, ctx: RunContext) -> HOIResult:
                 # Warm start: without support the part is assumed not to have moved since t − 1.
                 transforms[k, t] = transforms[k, t - 1]
                 fallback[k, t] = True
+                if len(part.pixels) < config.min_inliers:
+                    # Too few tracks to ever fit again: re-anchor on the carried-over pose (biased by
+                    # any motion during the gap, but a part that stays lost is worse).
+                    stats["reseeded"][k, t] = _reseed(part, obs, t, k + 1, transforms[k, t], config)
             else:
                 transforms[k, t] = estimate
                 # Only a supported estimate may place new points in the canonical frame.
