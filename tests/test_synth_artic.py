@@ -131,3 +131,19 @@ def test_opening_profile_is_eased_and_monotone(seed):
     assert (np.diff(profile) >= -1e-12).all()
     speed = np.diff(profile)
     assert speed[0] == 0 and speed[-1] == pytest.approx(0, abs=1e-9)  # still at both ends
+
+
+def test_cli_reports_a_missing_frame_in_one_line_and_keeps_results(tiny_set, tmp_path, capsys):
+    from arthoi_bench.cli.main import main
+
+    root = _copy(tiny_set, tmp_path)
+    args = ["-q", "run", "-m", "static", "-d", "synth-artic", "--data-root", str(root), "--data-seed", "3",
+            "--out", str(tmp_path / "runs")]
+    assert main(args) == 0
+    (stored,) = list((tmp_path / "runs").rglob("results/01-proc-drawer.json"))
+    before = stored.read_bytes()
+    (root / "synth-artic" / "seed-3" / "01-proc-drawer" / "labels" / "00001.png").unlink()
+    assert main(args + ["--run-id", "other"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "labels/00001.png: missing frame" in err
+    assert stored.read_bytes() == before

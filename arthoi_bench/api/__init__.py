@@ -4,6 +4,7 @@ from arthoi_bench.api.dataset import Dataset, DatasetSpec
 from arthoi_bench.api.errors import (
     ArthoiError,
     DatasetError,
+    DatasetMissingError,
     RegistryError,
     StoreError,
     UserError,
@@ -32,6 +33,7 @@ __all__ = [
     "CanonicalObject",
     "Dataset",
     "DatasetError",
+    "DatasetMissingError",
     "DatasetSpec",
     "GroundTruth",
     "HOIResult",

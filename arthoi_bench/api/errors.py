@@ -19,6 +19,10 @@ class DatasetError(UserError):
     """A dataset folder is missing, incomplete or corrupt."""
 
 
+class DatasetMissingError(DatasetError):
+    """A dataset (or set of a synthetic dataset) is not on disk at all (a generator may create it)."""
+
+
 class RegistryError(UserError):
     """An unknown or broken plugin name."""
 

@@ -174,10 +174,21 @@ def _metric_specs(selection: str | None):
 
 
 def _open_dataset(name: str, data_root: Path, seed: int | None, generate: bool, show_progress: bool):
+    """Open a dataset; a synthetic one whose set is not on disk is generated first (when allowed)."""
+    from arthoi_bench.api.errors import DatasetMissingError
+
     spec = registry.get_dataset(name)
     seed = spec.default_seed if seed is None else seed
-    if spec.synthetic and generate:
-        spec.generate(data_root, seed, show_progress=show_progress)
+    try:
+        return spec.open(data_root, seed)
+    except DatasetMissingError:
+        if not (spec.synthetic and generate):
+            raise
+    print(
+        f"{name}: no set for seed {seed} under {data_root}; generating it (cached for later runs)",
+        file=sys.stderr,
+    )
+    spec.generate(data_root, seed, show_progress=show_progress)
     return spec.open(data_root, seed)
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
 
-from arthoi_bench.api import DatasetError, DatasetSpec, Sample
+from arthoi_bench.api import DatasetError, DatasetMissingError, DatasetSpec, Sample
 from arthoi_bench.api.method import suggest
 from arthoi_bench.fileio import read_json
 
@@ -27,7 +27,7 @@ class SyntheticSet:
         self.root = Path(root) / name / f"seed-{seed}"
         manifest_path = self.root / "manifest.json"
         if not manifest_path.is_file():
-            raise DatasetError(
+            raise DatasetMissingError(
                 f"no {name} set at {self.root} (missing manifest.json); generate it with "
                 f"`arthoi-bench synth --dataset {name} --seed {seed} --out {root}`"
             )

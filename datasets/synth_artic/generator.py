@@ -15,6 +15,7 @@ and procedural dimensions).
 from __future__ import annotations
 
 import dataclasses
+import json
 import multiprocessing
 import os
 import shutil
@@ -324,8 +325,8 @@ def set_folder(root: Path, name: str, seed: int) -> Path:
     return Path(root) / name / f"seed-{seed}"
 
 
-def is_complete(folder: Path) -> bool:
-    """A set is complete when its manifest exists and names the current versions."""
+def is_complete(folder: Path, config: SynthConfig | None = None) -> bool:
+    """Whether ``folder`` holds a complete set of the current versions (and of ``config``, if given)."""
     from arthoi_bench.fileio import read_json
 
     path = folder / "manifest.json"
@@ -334,6 +335,8 @@ def is_complete(folder: Path) -> bool:
     try:
         manifest = read_json(path)
     except Exception:  # a corrupt manifest means an incomplete set: regenerate
+        return False
+    if config is not None and manifest.get("config") != json.loads(json.dumps(dataclasses.asdict(config))):
         return False
     return (
         manifest.get("generator_version") == GENERATOR_VERSION
@@ -370,7 +373,7 @@ def generate_set(
     from arthoi_bench.runner import progress_bar
 
     folder = set_folder(root, name, seed)
-    if is_complete(folder) and not force:
+    if is_complete(folder, config) and not force:
         return folder
     partial = folder.with_name(folder.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)

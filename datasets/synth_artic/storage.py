@@ -246,5 +246,8 @@ def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
 
 def manifest_digest(manifest: dict[str, Any]) -> str:
     """Hash of a manifest's sample list and versions (identifies the data in run configs)."""
-    core = {k: manifest[k] for k in ("dataset", "format_version", "generator_version", "seed", "samples")}
+    core = {
+        k: manifest[k]
+        for k in ("dataset", "format_version", "generator_version", "seed", "config", "samples")
+    }
     return hashlib.sha256(json.dumps(core, sort_keys=True).encode()).hexdigest()[:12]
