@@ -13,6 +13,7 @@ error in closed form.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,7 +141,16 @@ def _run_dummy(sample: Sample, config: DummyConfig, ctx: Any) -> HOIResult:
         n_frames=sample.n_frames,
         fps=sample.fps,
         object_motion=ObjectMotion(transforms, labels, (None, None)),
-        diagnostics={"saw_ground_truth": sample.ground_truth is not None},
+        diagnostics={
+            "saw_ground_truth": sample.ground_truth is not None,
+            "ground_truth_fields": sorted(
+                f.name
+                for f in dataclasses.fields(GroundTruth)
+                if not f.name.startswith("_")
+                and sample.ground_truth is not None
+                and getattr(sample.ground_truth, f.name) is not None
+            ),
+        },
     )
 
 
@@ -157,10 +167,18 @@ DUMMY_METHOD = MethodSpec(
 )
 
 
+DUMMY_DEPTH_METHOD = dataclasses.replace(
+    DUMMY_METHOD,
+    name="dummy-depth",
+    description="Test method that declares it reads GT depth",
+    uses_ground_truth=("depth",),
+)
+
+
 def _open_toy(root: Path, seed: int) -> ToyDataset:
     return ToyDataset(root=Path(root))
 
 
 TOY_DATASET = DatasetSpec(name="toy", description="Analytic toy doors (tests)", version="1", open=_open_toy)
 
-PLUGINS = [DUMMY_METHOD, TOY_DATASET]
+PLUGINS = [DUMMY_METHOD, DUMMY_DEPTH_METHOD, TOY_DATASET]

@@ -57,6 +57,18 @@ def test_run_writes_the_store_layout(tmp_path):
     assert result.diagnostics["saw_ground_truth"] is False  # the runner withheld it
 
 
+def test_declared_ground_truth_is_all_a_method_gets(tmp_path):
+    assert (
+        main(["-q", "run", "-m", "dummy-depth", "-d", "toy", "--out", str(tmp_path / "runs"), "--no-eval"])
+        == 0
+    )
+    (path,) = list((tmp_path / "runs" / "toy" / "dummy-depth" / "default").iterdir())
+    result = RunDir(path).load_result("toy-0")
+    assert result.diagnostics["ground_truth_fields"] == ["depth"]  # no transforms, labels or joints
+    config = RunDir(path).read_config()
+    assert config["identity"]["uses_ground_truth"] == ["depth"]
+
+
 def test_rerun_skips_finished_samples_and_other_configs_get_other_folders(tmp_path):
     assert _run(tmp_path, "--samples", "2") == 0
     run = _only_run(tmp_path)

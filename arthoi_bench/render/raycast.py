@@ -282,19 +282,19 @@ class _PartGeometry:
     offset: np.ndarray  # (3,) float64: local BVH coordinates = local coordinates - offset
     corners: np.ndarray  # (8, 3) float64 local bounding-box corners
     face_normals: np.ndarray  # (F, 3) float64 unit normals, local frame
-    face_v0: np.ndarray  # (F, 3) float64 first vertex of each face, local frame
     texture: Callable[[np.ndarray], np.ndarray]
     label: int
 
 
-_POOL: ThreadPoolExecutor | None = None
+_POOL: tuple[int, ThreadPoolExecutor] | None = None  # (owner pid, pool)
 
 
 def _pool() -> ThreadPoolExecutor:
+    """Shared worker threads for ray batches, re-created in a forked child (threads do not survive fork)."""
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
-    return _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))))
+    return _POOL[1]
 
 
 @dataclass
@@ -388,6 +388,10 @@ class SceneRenderer:
         dirs, zfac = _directions_through(camera, u, v)
         self._dirs = np.ascontiguousarray(dirs, dtype=np.float32)  # (R, 3) unit, world
         self._zfac = zfac.astype(np.float32)  # (R,) camera z per unit ray length
+        # Ray grids for culling: (first ray index, rows, cols, samples per pixel).
+        self._grids = [(0, H * s, W * s, s)]
+        if s % 2 == 0:
+            self._grids.append((self._n_color, H, W, 1))
         self._center = camera.center
 
     @staticmethod
@@ -415,7 +419,7 @@ class SceneRenderer:
         normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         length = np.linalg.norm(normals, axis=1, keepdims=True)
         normals = np.where(length > 0.0, normals / np.where(length > 0.0, length, 1.0), [0.0, 0.0, 1.0])
-        return _PartGeometry(scene, offset, corners, normals, tri[:, 0].copy(), part.texture, label)
+        return _PartGeometry(scene, offset, corners, normals, part.texture, label)
 
     # ---------------------------------------------------------------------------------------------
 
@@ -446,18 +450,22 @@ class SceneRenderer:
         return float(umin), float(umax), float(vmin), float(vmax)
 
     def _grid_candidates(self, rect: tuple[float, ...]) -> np.ndarray:
-        """Colour-grid rays (indices) whose image points lie inside ``rect``."""
+        """Indices of the rays whose image points lie inside ``rect`` (umin, umax, vmin, vmax)."""
         umin, umax, vmin, vmax = rect
-        s = self.supersample
-        rows, cols = self.camera.height * s, self.camera.width * s
-        # Sample c of the grid sits at image coordinate (c + 0.5) / s - 0.5.
-        c0 = max(0, math.ceil(s * (umin + 0.5) - 0.5))
-        c1 = min(cols - 1, math.floor(s * (umax + 0.5) - 0.5))
-        r0 = max(0, math.ceil(s * (vmin + 0.5) - 0.5))
-        r1 = min(rows - 1, math.floor(s * (vmax + 0.5) - 0.5))
-        if c0 > c1 or r0 > r1:
+        chunks = []
+        for first, rows, cols, g in self._grids:
+            # Sample c of a grid with g samples per pixel sits at image coordinate (c + 0.5) / g - 0.5.
+            c0 = max(0, math.ceil(g * (umin + 0.5) - 0.5))
+            c1 = min(cols - 1, math.floor(g * (umax + 0.5) - 0.5))
+            r0 = max(0, math.ceil(g * (vmin + 0.5) - 0.5))
+            r1 = min(rows - 1, math.floor(g * (vmax + 0.5) - 0.5))
+            if c0 > c1 or r0 > r1:
+                continue
+            r = np.arange(r0, r1 + 1)[:, None] * cols + first
+            chunks.append((r + np.arange(c0, c1 + 1)[None, :]).reshape(-1))
+        if not chunks:
             return np.zeros(0, dtype=np.int64)
-        return (np.arange(r0, r1 + 1)[:, None] * cols + np.arange(c0, c1 + 1)[None, :]).reshape(-1)
+        return np.concatenate(chunks)
 
     def _query(
         self, scene: rtcore_scene.EmbreeScene, origin: np.ndarray, dirs: np.ndarray, tmax: np.ndarray
@@ -482,71 +490,8 @@ class SceneRenderer:
             np.concatenate([r["primID"] for r in results]),
         )
 
-    def _cast_pass(
-        self,
-        hits: _FrameHits,
-        transforms: list[np.ndarray],
-        rects: list[tuple[float, ...] | None],
-        candidates: Callable[[tuple[float, ...]], np.ndarray],
-    ) -> None:
-        """Cast a set of rays against every part (nearest part first), keeping the nearest hits."""
-        distance = [
-            np.linalg.norm(T[:3, :3] @ g.offset + T[:3, 3] - self._center)
-            for g, T in zip(self._parts, transforms, strict=True)
-        ]
-        for index in np.argsort(distance, kind="stable"):
-            rect = rects[index]
-            if rect is None:
-                continue
-            cand = candidates(rect)
-            if cand.size == 0:
-                continue
-            geom = self._parts[index]
-            linear_t = hits.linear_inv[index].T.astype(np.float32)
-            dirs_local = np.take(self._dirs, cand, axis=0) @ linear_t
-            origin = hits.origin_local[index] - geom.offset
-            t, prim = self._query(geom.scene, origin, dirs_local, np.take(hits.t, cand))
-            hit = np.flatnonzero(prim >= 0)  # Embree only reports hits closer than tmax
-            idx = cand[hit]
-            hits.t[idx] = t[hit]
-            hits.part[idx] = index
-            hits.prim[idx] = prim[hit]
-
-    def _centres_from_subsamples(self, hits: _FrameHits) -> np.ndarray:
-        """Fill in the centre rays of pixels whose s×s sub-samples all hit the same face.
-
-        The centre ray then hits that face too (it lies inside the cone of the sub-sample rays and
-        a triangle is convex), so its hit is the exact ray-plane intersection. Returns the pixels
-        (flat indices) whose centre ray still has to be cast.
-        """
-        W, H, s = self.camera.width, self.camera.height, self.supersample
-        n_color = self._n_color
-        part = hits.part[:n_color].reshape(H, s, W, s)
-        prim = hits.prim[:n_color].reshape(H, s, W, s)
-        part0, prim0 = part[:, :1, :, :1], prim[:, :1, :, :1]
-        same = np.all((part == part0) & (prim == prim0), axis=(1, 3)).reshape(-1)
-        same &= part0.reshape(-1) >= 0
-        pending = [np.flatnonzero(~same)]
-        part0, prim0 = part0.reshape(-1), prim0.reshape(-1)
-        for index, geom in enumerate(self._parts):
-            pixels = np.flatnonzero(same & (part0 == index))
-            if pixels.size == 0:
-                continue
-            rays = n_color + pixels
-            faces = prim0[pixels]
-            dirs_local = np.take(self._dirs, rays, axis=0).astype(np.float64) @ hits.linear_inv[index].T
-            normals = np.take(geom.face_normals, faces, axis=0)
-            offset = np.take(geom.face_v0, faces, axis=0) - hits.origin_local[index]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.einsum("ij,ij->i", normals, offset) / np.einsum("ij,ij->i", normals, dirs_local)
-            ok = np.isfinite(t) & (t > 0.0)
-            hits.t[rays[ok]] = t[ok]
-            hits.part[rays[ok]] = index
-            hits.prim[rays[ok]] = faces[ok]
-            pending.append(pixels[~ok])
-        return np.concatenate(pending)
-
     def _cast(self, transforms: list[np.ndarray]) -> _FrameHits:
+        """Nearest hit of every ray over all parts."""
         n_rays = self._dirs.shape[0]
         hits = _FrameHits(
             t=np.full(n_rays, _FAR, dtype=np.float32),
@@ -557,24 +502,28 @@ class SceneRenderer:
             inv = np.linalg.inv(part2world)
             hits.linear_inv.append(inv[:3, :3])
             hits.origin_local.append(inv[:3, :3] @ self._center + inv[:3, 3])
-        rects = [self._image_rect(T, g) for g, T in zip(self._parts, transforms, strict=True)]
-        # Pass 1: the colour sub-samples (for odd s they include the pixel centres).
-        self._cast_pass(hits, transforms, rects, self._grid_candidates)
-        if self.supersample % 2 == 1:
-            return hits
-        # Pass 2 (even s): centre rays, exact from the sub-samples where they all hit one face,
-        # cast for the other pixels (silhouettes, part and face boundaries).
-        pending = self._centres_from_subsamples(hits)
-        if pending.size:
-            pu = (pending % self.camera.width).astype(np.float64)
-            pv = (pending // self.camera.width).astype(np.float64)
-
-            def centre_candidates(rect: tuple[float, ...]) -> np.ndarray:
-                umin, umax, vmin, vmax = rect
-                inside = (pu >= umin) & (pu <= umax) & (pv >= vmin) & (pv <= vmax)
-                return self._n_color + pending[inside]
-
-            self._cast_pass(hits, transforms, rects, centre_candidates)
+        # Nearest parts first, so that farther parts are queried with tight ray limits.
+        distance = [
+            np.linalg.norm(T[:3, :3] @ g.offset + T[:3, 3] - self._center)
+            for g, T in zip(self._parts, transforms, strict=True)
+        ]
+        for index in np.argsort(distance, kind="stable"):
+            geom = self._parts[index]
+            rect = self._image_rect(transforms[index], geom)
+            if rect is None:
+                continue
+            cand = self._grid_candidates(rect)
+            if cand.size == 0:
+                continue
+            linear_t = hits.linear_inv[index].T.astype(np.float32)
+            dirs_local = np.take(self._dirs, cand, axis=0) @ linear_t
+            origin = hits.origin_local[index] - geom.offset
+            t, prim = self._query(geom.scene, origin, dirs_local, np.take(hits.t, cand))
+            hit = np.flatnonzero(prim >= 0)  # Embree only reports hits closer than tmax
+            idx = cand[hit]
+            hits.t[idx] = t[hit]
+            hits.part[idx] = index
+            hits.prim[idx] = prim[hit]
         return hits
 
     def render(self, part2world: Sequence[np.ndarray]) -> RenderOutput:

@@ -15,6 +15,7 @@ and procedural dimensions).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import multiprocessing
 import os
@@ -307,13 +308,23 @@ def _to_uint8(colors: np.ndarray) -> np.ndarray:
     return np.round(np.clip(colors, 0, 1) * 255).astype(np.uint8)
 
 
-def _write_one(job: tuple[int, str, int, SynthConfig, Path]) -> dict[str, Any]:
-    index, asset_name, seed, config, folder = job
-    data = build_sample(index, asset_name, seed, config, render_threads=1)
+def _write_one(job: tuple[int, str, int, SynthConfig, Path, int]) -> dict[str, Any]:
+    from threadpoolctl import threadpool_limits
+
+    index, asset_name, seed, config, folder, render_threads = job
+    # BLAS threads fight the renderer's ray threads (and the other worker) for the cores: measured
+    # 2.6x slower per sample with two workers and default BLAS threading, 1.1x with one BLAS thread.
+    with threadpool_limits(limits=1):
+        data = build_sample(index, asset_name, seed, config, render_threads=render_threads)
     meta = data.pop("meta")
     write_sample(folder / meta["id"], meta, **data)
+    # Content digest of what defines the sample (camera, motion, geometry): other data, other digest.
+    digest = hashlib.sha256()
+    for name in ("meta.json", "ground_truth.npz", "canonical_points.npz"):
+        digest.update((folder / meta["id"] / name).read_bytes())
     return {
         "id": meta["id"],
+        "digest": digest.hexdigest()[:16],
         "asset": asset_name,
         "category": meta["provenance"]["category"],
         "n_frames": int(data["rgb"].shape[0]),
@@ -379,8 +390,9 @@ def generate_set(
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     start = time.perf_counter()
-    jobs = [(index, asset_name, seed, config, partial) for index, asset_name in enumerate(config.assets)]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    workers = max(1, min(workers or os.cpu_count() or 1, len(config.assets)))
+    render_threads = 1 if workers > 1 else None  # one worker: let the renderer use the cores
+    jobs = [(i, asset, seed, config, partial, render_threads) for i, asset in enumerate(config.assets)]
     description = f"synth {name} seed {seed}"
     if workers == 1:
         entries = [_write_one(job) for job in progress_bar(jobs, description, len(jobs), show_progress)]
