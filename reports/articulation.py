@@ -18,11 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from arthoi_bench.reports.paper_numbers import ARTICULATION, PaperTable
-from arthoi_bench.reports.tables import Cell, Column, Row, Table, render_csv, render_latex, render_markdown
-
 from arthoi_bench.api.errors import UserError, ValidationError
 from arthoi_bench.fileio import atomic_write_text
+from arthoi_bench.reports.paper_numbers import ARTICULATION, PaperTable
+from arthoi_bench.reports.tables import Cell, Column, Row, Table, render_csv, render_latex, render_markdown
 from arthoi_bench.store import RunDir, find_runs
 from arthoi_bench.units import to_display
 

@@ -12,9 +12,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
-from arthoi_bench.reports.articulation import choose_versions, find_run_dirs, load_run_scores
 
 from arthoi_bench.fileio import atomic_write_bytes
+from arthoi_bench.reports.articulation import choose_versions, find_run_dirs, load_run_scores
 from arthoi_bench.store import RunDir
 from arthoi_bench.units import to_display
 

@@ -7,6 +7,8 @@ import importlib.util
 import numpy as np
 import pytest
 import trimesh
+
+from arthoi_bench.api.errors import DatasetError
 from arthoi_bench.datasets.synth_artic import assets as assets_module
 from arthoi_bench.datasets.synth_artic.assets import (
     INSTALL_HINT,
@@ -22,8 +24,6 @@ from arthoi_bench.datasets.synth_artic.assets import (
     load_mujoco_asset,
     make_procedural_asset,
 )
-
-from arthoi_bench.api.errors import DatasetError
 
 PACKAGE_OF = {
     name: "metaworld" if name.startswith("metaworld") else "gymnasium_robotics" for name in MUJOCO_ASSET_NAMES

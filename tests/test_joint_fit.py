@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from arthoi_bench.methods.common.joint_fit import fit_joint
 
 from arthoi_bench.geometry.rotations import (
     axis_angle_to_matrix,
@@ -12,6 +11,7 @@ from arthoi_bench.geometry.rotations import (
     prismatic_transform,
     revolute_transform,
 )
+from arthoi_bench.methods.common.joint_fit import fit_joint
 
 
 def _line_distance(point: np.ndarray, line_point: np.ndarray, line_axis: np.ndarray) -> float:

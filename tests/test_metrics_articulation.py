@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from arthoi_bench.api import HOIResult, JointEstimate, MetricRecord, ObjectMotion, ValidationError
 from arthoi_bench.metrics.articulation import (
     AXIS_ERROR,
     ROTATION_ERROR,
@@ -16,8 +18,6 @@ from arthoi_bench.metrics.articulation import (
     part_iou_matrix,
     summarize_errors,
 )
-
-from arthoi_bench.api import HOIResult, JointEstimate, MetricRecord, ObjectMotion, ValidationError
 
 Z = (0.0, 0.0, 1.0)
 DEG = np.pi / 180.0

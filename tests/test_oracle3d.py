@@ -8,9 +8,6 @@ from typing import TypeVar
 import numpy as np
 import pytest
 import trimesh
-from arthoi_bench.methods.baselines.oracle3d import SPEC as ORACLE
-from arthoi_bench.methods.baselines.oracle3d import ransac_kabsch
-from arthoi_bench.methods.baselines.static import SPEC as STATIC
 
 from arthoi_bench.api.errors import UserError
 from arthoi_bench.api.result import HOIResult
@@ -21,6 +18,9 @@ from arthoi_bench.geometry.rotations import (
     make_transform,
     revolute_transform,
 )
+from arthoi_bench.methods.baselines.oracle3d import SPEC as ORACLE
+from arthoi_bench.methods.baselines.oracle3d import ransac_kabsch
+from arthoi_bench.methods.baselines.static import SPEC as STATIC
 from arthoi_bench.render.raycast import PinholeCamera, RenderPart, SceneRenderer, intrinsics_from_fov, look_at
 from arthoi_bench.render.texture import ProceduralTexture
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.methods.common.point_tracking import (
     LucasKanadeTracker,
     TracksFileTracker,
@@ -11,8 +13,6 @@ from arthoi_bench.methods.common.point_tracking import (
     sample_track_points,
     save_tracks_file,
 )
-
-from arthoi_bench.api.errors import ValidationError
 
 HEIGHT, WIDTH = 96, 128
 SHIFT = np.array([0.7, -0.4])  # pixels per frame (u, v)

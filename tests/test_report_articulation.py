@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from arthoi_bench.api import MetricRecord, UserError
 from arthoi_bench.reports.articulation import build_articulation_table, build_report, find_run_dirs
 from arthoi_bench.reports.paper_numbers import ARTICULATION, paper_table
 from arthoi_bench.reports.plots import per_frame_rotation_error, plot_rotation_error_per_frame
 from arthoi_bench.reports.tables import render_csv, render_latex, render_markdown
-
-from arthoi_bench.api import MetricRecord, UserError
 
 GOLDEN = Path(__file__).parent / "golden"
 DEG = math.pi / 180.0
@@ -312,7 +312,6 @@ def test_real_metric_records_flow_into_table_and_plot(
 ):
     """Records made by the metric itself (not hand-written JSON) feed the table and the per-frame curve."""
     from arthoi_bench.metrics.articulation import ROTATION_ERROR
-
     from arthoi_bench.store import RunDir
 
     angles = np.linspace(0.0, 90.0, 4) * DEG

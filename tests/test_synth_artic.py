@@ -4,10 +4,10 @@ import shutil
 import numpy as np
 import pytest
 import trimesh
-from arthoi_bench.datasets.synth_artic import SyntheticSet
-from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set, opening_profile
 
 from arthoi_bench.api import DatasetError
+from arthoi_bench.datasets.synth_artic import SyntheticSet
+from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set, opening_profile
 from arthoi_bench.geometry.camera import backproject_pixels
 from arthoi_bench.geometry.rotations import apply_transform, invert_transform
 

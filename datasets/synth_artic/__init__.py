@@ -9,10 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
-
 from arthoi_bench.api import DatasetError, DatasetMissingError, DatasetSpec, Sample
 from arthoi_bench.api.method import suggest
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
 from arthoi_bench.fileio import read_json
 
 NAME = "synth-artic"

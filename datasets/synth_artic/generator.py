@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
 
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
 from arthoi_bench.fileio import atomic_write_json
 
 GENERATOR_VERSION = "1"
@@ -163,8 +163,8 @@ def build_sample(
 ) -> dict[str, Any]:
     """Draw and render one sample; returns the arrays and metadata :func:`write_sample` stores."""
     import trimesh
-    from arthoi_bench.datasets.synth_artic.assets import load_asset
 
+    from arthoi_bench.datasets.synth_artic.assets import load_asset
     from arthoi_bench.render.raycast import RenderPart, SceneRenderer
     from arthoi_bench.render.texture import ProceduralTexture
 

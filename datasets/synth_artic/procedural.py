@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
+
 from arthoi_bench.datasets.synth_artic.assets import (
     PROCEDURAL_KINDS,
     ArticulatedAsset,

@@ -222,6 +222,7 @@ def _detect(
 ) -> np.ndarray:
     """Up to ``n_max`` new corners on ``part_mask``, at least ``min_distance_px`` from ``existing``."""
     import cv2
+
     from arthoi_bench.methods.common.point_tracking import sample_track_points
 
     region = part_mask.astype(np.uint8)
