@@ -100,11 +100,13 @@ class RunScores:
         return {int(e["version"]): e for e in self.metrics.values() if e.get("metric") == metric}
 
     @property
-    def sort_key(self) -> tuple[str, str, str, str, str]:
-        """Deterministic row order: dataset, method, ablation, run id (then the path, for ties)."""
+    def sort_key(self) -> tuple[str, ...]:
+        """Deterministic row order: dataset, data seed, method, ablation, run id (then the path, for ties)."""
         run = self.run
-        keys = (run["dataset"], run["method"], run["ablation"], run["run_id"], self.path)
-        return tuple(str(k) for k in keys)  # type: ignore[return-value]
+        seed = run.get("data_seed")
+        seed_key = f"{seed:012d}" if isinstance(seed, int) and seed >= 0 else str(seed)
+        keys = (run["dataset"], seed_key, run["method"], run["ablation"], run["run_id"], self.path)
+        return tuple(str(k) for k in keys)
 
 
 def find_run_dirs(paths: Iterable[Path | str]) -> list[Path]:
