@@ -182,3 +182,76 @@ def _open_toy(root: Path, seed: int) -> ToyDataset:
 TOY_DATASET = DatasetSpec(name="toy", description="Analytic toy doors (tests)", version="1", open=_open_toy)
 
 PLUGINS = [DUMMY_METHOD, DUMMY_DEPTH_METHOD, TOY_DATASET]
+
+
+# ------------------------------------------------------------------ interaction-metric fixtures
+#: A standing skeleton (metres, z-up, facing −y, pelvis above the origin) in CANONICAL_JOINTS order.
+STANDING_JOINTS = {
+    "pelvis": (0.0, 0.0, 0.95), "left_hip": (0.09, 0.0, 0.9), "right_hip": (-0.09, 0.0, 0.9),
+    "spine1": (0.0, 0.0, 1.05), "left_knee": (0.1, 0.0, 0.5), "right_knee": (-0.1, 0.0, 0.5),
+    "spine2": (0.0, 0.0, 1.18), "left_ankle": (0.1, 0.02, 0.08), "right_ankle": (-0.1, 0.02, 0.08),
+    "spine3": (0.0, 0.0, 1.3), "left_foot": (0.11, -0.1, 0.03), "right_foot": (-0.11, -0.1, 0.03),
+    "neck": (0.0, 0.0, 1.5), "left_collar": (0.07, 0.0, 1.45), "right_collar": (-0.07, 0.0, 1.45),
+    "head": (0.0, 0.0, 1.65), "left_shoulder": (0.18, 0.0, 1.42), "right_shoulder": (-0.18, 0.0, 1.42),
+    "left_elbow": (0.22, 0.0, 1.15), "right_elbow": (-0.22, 0.0, 1.15),
+    "left_wrist": (0.25, 0.0, 0.9), "right_wrist": (-0.25, 0.0, 0.9),
+    "left_middle1": (0.26, 0.0, 0.82), "right_middle1": (-0.26, 0.0, 0.82),
+    "left_heel": (0.1, 0.06, 0.02), "right_heel": (-0.1, 0.06, 0.02),
+    "left_big_toe": (0.09, -0.14, 0.02), "right_big_toe": (-0.09, -0.14, 0.02),
+}  # fmt: skip
+
+
+def toy_sequence(
+    n_frames: int = 10,
+    joints: np.ndarray | None = None,
+    human_mesh: tuple[np.ndarray, np.ndarray] | None = None,
+    object_mesh: tuple[np.ndarray, np.ndarray] | None = None,
+    fps: float = 30.0,
+    gt_contact: np.ndarray | None = None,
+):
+    """An :class:`~arthoi_bench.metrics.sequence.InteractionSequence` with sensible defaults for tests.
+
+    Args:
+        n_frames: T (ignored where ``joints`` is given).
+        joints: (T, 28, 3) canonical joints; default: the standing skeleton, still.
+        human_mesh: (vertices (T, V, 3), faces (F, 3)); default: a 0.4 × 0.3 × 1.7 m box around the
+            skeleton, following the pelvis.
+        object_mesh: (vertices (T, Vo, 3), faces (Fo, 3)); default: a still 0.5 m cube centred 1 m in
+            front (−y) of the person, on the floor.
+        fps: frame rate.
+        gt_contact: optional (T,) bool.
+    """
+    import trimesh
+
+    from arthoi_bench.body import CANONICAL_JOINTS
+    from arthoi_bench.metrics.sequence import InteractionSequence
+
+    if joints is None:
+        base = np.array([STANDING_JOINTS[name] for name in CANONICAL_JOINTS])
+        joints = np.broadcast_to(base, (n_frames, *base.shape)).copy()
+    n_frames = len(joints)
+    if human_mesh is None:
+        box = trimesh.creation.box(extents=(0.4, 0.3, 1.7))
+        offset = joints[:, 0] - np.array(STANDING_JOINTS["pelvis"])
+        verts = np.asarray(box.vertices) + np.array([0.0, 0.0, 0.85])
+        human_mesh = (verts[None] + offset[:, None], np.asarray(box.faces))
+    if object_mesh is None:
+        cube = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+        verts = np.asarray(cube.vertices) + np.array([0.0, -1.0, 0.25])
+        object_mesh = (np.broadcast_to(verts, (n_frames, *verts.shape)).copy(), np.asarray(cube.faces))
+    obj_vertices, obj_faces = object_mesh
+    normals = np.stack(
+        [trimesh.Trimesh(v, obj_faces, process=False).vertex_normals for v in obj_vertices]
+    ).astype(np.float64)
+    return InteractionSequence(
+        fps=fps,
+        human_vertices=np.asarray(human_mesh[0], np.float64),
+        human_faces=np.asarray(human_mesh[1]),
+        joints=np.asarray(joints, np.float64),
+        joint_names=CANONICAL_JOINTS,
+        object_vertices=np.asarray(obj_vertices, np.float64),
+        object_faces=np.asarray(obj_faces),
+        object_normals=normals,
+        object_vertex_parts=np.zeros(obj_vertices.shape[1], np.int64),
+        gt_contact=gt_contact,
+    )

@@ -59,10 +59,17 @@ class ObjectMotion:
 
 @dataclass(frozen=True)
 class HumanMotion:
-    """Body-model parameters per frame: ``params[name]`` is (T, ...) float."""
+    """Body-model parameters.
+
+    Attributes:
+        body_model: registered body-model name (``arthoi_bench.body``), e.g. ``"mesh"``, ``"anny"``.
+        params: per-frame parameters, each (T, ...) float.
+        constants: per-sequence arrays (shape betas, a mesh's faces, …), any shape.
+    """
 
     body_model: str
     params: Mapping[str, np.ndarray]
+    constants: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,8 @@ class HOIResult:
             for name, value in self.human_motion.params.items():
                 shape = ("T",) + (None,) * (np.ndim(value) - 1)
                 check_array(where, f"human_motion.params.{name}", value, shape, "f", sizes)
+            for name, value in self.human_motion.constants.items():
+                check_array(where, f"human_motion.constants.{name}", value, (None,) * np.ndim(value), "fiub")
         if self.render is not None:
             check_array(where, "render", self.render, ("T", None, None, 3), "u", sizes)
 
@@ -176,9 +185,12 @@ class HOIResult:
             meta["human_motion"] = {
                 "body_model": self.human_motion.body_model,
                 "params": list(self.human_motion.params),
+                "constants": list(self.human_motion.constants),
             }
             for name, value in self.human_motion.params.items():
                 arrays[f"human_motion.{name}"] = value
+            for name, value in self.human_motion.constants.items():
+                arrays[f"human_motion.const.{name}"] = value
         if self.render is not None:
             arrays["render"] = self.render
         for key, value in self.diagnostics.items():
@@ -232,7 +244,9 @@ class HOIResult:
             if meta["human_motion"] is not None:
                 hm = meta["human_motion"]
                 human_motion = HumanMotion(
-                    hm["body_model"], {n: arrays[f"human_motion.{n}"] for n in hm["params"]}
+                    hm["body_model"],
+                    {n: arrays[f"human_motion.{n}"] for n in hm["params"]},
+                    {n: arrays[f"human_motion.const.{n}"] for n in hm.get("constants", [])},
                 )
             diagnostics: dict[str, Any] = dict(meta["diagnostics"])
             diagnostics.update(
