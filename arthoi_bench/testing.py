@@ -28,9 +28,11 @@ from arthoi_bench.api import (
     DatasetSpec,
     GroundTruth,
     HOIResult,
+    HumanMotion,
     Masks,
     MethodSpec,
     ObjectMotion,
+    PosePrior,
     Sample,
 )
 from arthoi_bench.geometry.rotations import make_transform, revolute_transform
@@ -71,9 +73,14 @@ def make_toy_sample(sample_id: str = "toy-0", n_frames: int = 6, width: int = 16
         part_names=("base", "door"),
         depth=np.full((n_frames, height, width), 3.0, np.float32),
     )
+    # Two triangles per grid cell, for each 6 × 6 panel (base, then door).
+    cell = np.array([[0, 1, 7], [0, 7, 6]])
+    corners = np.array([r * 6 + c for r in range(5) for c in range(5)])
+    panel = (corners[:, None, None] + cell[None]).reshape(-1, 3)
+    faces = np.concatenate([panel, panel + len(grid)]).astype(np.int32)
     canonical = CanonicalObject(
         vertices=points,
-        faces=np.zeros((0, 3), np.int32),
+        faces=faces,
         vertex_colors=np.full((len(points), 3), 128, np.uint8),
         points=points,
         point_colors=np.full((len(points), 3), 128, np.uint8),
@@ -167,6 +174,86 @@ DUMMY_METHOD = MethodSpec(
 )
 
 
+def toy_human(n_frames: int, reach: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A box human standing before the toy door, the right wrist following its handle in the 2nd half.
+
+    Returns:
+        vertices (T, 8, 3), faces (12, 3) and joints (T, 28, 3) in CANONICAL_JOINTS order (world, z-up).
+    """
+    import trimesh
+
+    from arthoi_bench.body import CANONICAL_JOINTS, JOINT_INDEX
+
+    standing = np.array([STANDING_JOINTS[name] for name in CANONICAL_JOINTS])
+    offset = np.array([0.75, -0.7, 0.0])  # pelvis 0.7 m in front of the closed door
+    joints = np.broadcast_to(standing + offset, (n_frames, len(CANONICAL_JOINTS), 3)).copy()
+    if reach:
+        angles = toy_door_angles(n_frames)
+        handle = np.stack(
+            [0.95 * np.cos(angles), 0.95 * np.sin(angles) - 0.03, np.full(n_frames, 0.9)], axis=1
+        )
+        second_half = np.arange(n_frames) >= n_frames // 2
+        for name in ("right_wrist", "right_middle1"):
+            joints[second_half, JOINT_INDEX[name]] = handle[second_half]
+    box = trimesh.creation.box(extents=(0.4, 0.3, 1.7))
+    vertices = np.asarray(box.vertices) + offset + np.array([0.0, 0.0, 0.85])
+    return np.broadcast_to(vertices, (n_frames, 8, 3)).copy(), np.asarray(box.faces), joints
+
+
+def make_toy_hoi_sample(sample_id: str = "toy-hoi-0", n_frames: int = 8) -> Sample:
+    """The toy door with a box human whose right hand holds the handle in the second half (GT contacts)."""
+    sample = make_toy_sample(sample_id, n_frames=n_frames)
+    vertices, faces, joints = toy_human(n_frames)
+    human_mask = np.zeros_like(sample.masks.object)
+    human_mask[:, 3:-3, 1:4] = True
+    contact = np.arange(n_frames) >= n_frames // 2
+    gt = dataclasses.replace(
+        sample.ground_truth, contact_frames=contact, human_motion={"body_model": "mesh", "joints": joints}
+    )
+    return dataclasses.replace(
+        sample,
+        masks=Masks(object=sample.masks.object, human=human_mask),
+        prompt="The person is opening the door.",
+        pose_prior=PosePrior("mesh", {"vertices": vertices, "joints": joints}, constants={"faces": faces}),
+        ground_truth=gt,
+        provenance={"dataset": "toy-hoi"},
+    )
+
+
+@dataclass
+class ToyHOIDataset(ToyDataset):
+    """``n`` toy door samples with a box human (8 + i frames)."""
+
+    name: str = "toy-hoi"
+
+    def ids(self) -> list[str]:
+        """Sample ids."""
+        return [f"toy-hoi-{i}" for i in range(self.n)]
+
+    def get(self, sample_id: str) -> Sample:
+        """Build one sample."""
+        return make_toy_hoi_sample(sample_id, n_frames=8 + int(sample_id.rsplit("-", 1)[1]))
+
+
+def _run_dummy_hoi(sample: Sample, config: DummyConfig, ctx: Any) -> HOIResult:
+    result = _run_dummy(sample, config, ctx)
+    if sample.pose_prior is None:
+        return result
+    # The pose prior is an input; the dummy passes it through as its human motion.
+    prior = sample.pose_prior
+    human = HumanMotion(prior.body_model, dict(prior.params), dict(prior.constants))
+    return dataclasses.replace(result, human_motion=human)
+
+
+DUMMY_HOI_METHOD = MethodSpec(
+    name="dummy-hoi",
+    description="Test method: the dummy door plus the pose prior's human, unchanged",
+    config_cls=DummyConfig,
+    run=_run_dummy_hoi,
+    ablations={"default": Ablation("half the schedule")},
+    kind="baseline",
+)
+
 DUMMY_DEPTH_METHOD = dataclasses.replace(
     DUMMY_METHOD,
     name="dummy-depth",
@@ -181,7 +268,16 @@ def _open_toy(root: Path, seed: int) -> ToyDataset:
 
 TOY_DATASET = DatasetSpec(name="toy", description="Analytic toy doors (tests)", version="1", open=_open_toy)
 
-PLUGINS = [DUMMY_METHOD, DUMMY_DEPTH_METHOD, TOY_DATASET]
+
+def _open_toy_hoi(root: Path, seed: int) -> ToyHOIDataset:
+    return ToyHOIDataset(root=Path(root))
+
+
+TOY_HOI_DATASET = DatasetSpec(
+    name="toy-hoi", description="Analytic toy doors with a box human (tests)", version="1", open=_open_toy_hoi
+)
+
+PLUGINS = [DUMMY_METHOD, DUMMY_DEPTH_METHOD, DUMMY_HOI_METHOD, TOY_DATASET, TOY_HOI_DATASET]
 
 
 # ------------------------------------------------------------------ interaction-metric fixtures

@@ -49,6 +49,16 @@ def test_bad_option_and_sample_names(capsys, monkeypatch, tmp_path):
     assert "did you mean 'exact'" in capsys.readouterr().err
 
 
+def test_metric_help_describes_the_metric(capsys):
+    assert main(["metric", "rotation_error", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "lower is better" in out and "'rad'" in out and "Geodesic angle" in out
+    assert main(["metric", "--help"]) == 0
+    assert main(["metric"]) == 2
+    assert main(["metric", "rotaton_error"]) == 2
+    assert "did you mean 'rotation_error'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("command", ["run", "eval", "report", "ls", "synth"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -42,8 +42,8 @@ def test_broken_plugin_is_reported_as_broken(fake_entry_points):
 def test_environment_variable_plugins(monkeypatch):
     monkeypatch.setattr(registry, "_entry_points", lambda group: [])
     monkeypatch.setenv(registry.PLUGINS_ENV, "arthoi_bench.testing:PLUGINS")
-    assert registry.names("methods") == ["dummy", "dummy-depth"]
-    assert registry.names("datasets") == ["toy"]
+    assert registry.names("methods") == ["dummy", "dummy-depth", "dummy-hoi"]
+    assert registry.names("datasets") == ["toy", "toy-hoi"]
     monkeypatch.setenv(registry.PLUGINS_ENV, "arthoi_bench.testing:NOPE")
     with pytest.raises(RegistryError, match="has no attribute 'NOPE'"):
         registry.names("methods")

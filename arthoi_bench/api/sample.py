@@ -123,11 +123,13 @@ class PosePrior:
         body_model: registered body-model name (e.g. ``"anny"``, ``"smplx"``).
         params: per-frame body parameters, each (T, ...) float.
         foot_contacts: (T, 4) bool estimated contacts of (left ankle, left toe, right ankle, right toe).
+        constants: per-sequence arrays (shape betas, a mesh body's faces), any shape.
     """
 
     body_model: str
     params: Mapping[str, np.ndarray]
     foot_contacts: np.ndarray | None = None
+    constants: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -123,6 +123,16 @@ def build_parser() -> argparse.ArgumentParser:
     ls.add_argument("what", choices=("methods", "ablations", "datasets", "metrics", "options"))
     ls.add_argument("--method", "-m", default=None, help="restrict ablations/options to one method")
 
+    metric = sub.add_parser(
+        "metric",
+        parents=[common],
+        add_help=False,
+        help="describe a metric: definition, unit, direction, parameters",
+        description="`arthoi-bench metric NAME` (or `metric NAME --help`) prints the metric's definition.",
+    )
+    metric.add_argument("name", nargs="?", help="metric name (see `arthoi-bench ls metrics`)")
+    metric.add_argument("-h", "--help", action="store_true", help="with NAME: describe it; alone: this help")
+
     synth = sub.add_parser(
         "synth",
         parents=[common],
@@ -337,7 +347,38 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "eval": cmd_eval, "report": cmd_report, "ls": cmd_ls, "synth": cmd_synth}
+def cmd_metric(args: argparse.Namespace) -> int:
+    """``arthoi-bench metric NAME [--help]``."""
+    if args.name is None:
+        if args.help:
+            print(
+                "usage: arthoi-bench metric NAME [--help]\n\nDescribe a metric: its definition, unit, "
+                "direction and parameters. Names: `arthoi-bench ls metrics`."
+            )
+            return 0
+        raise UserError("give a metric name (see `arthoi-bench ls metrics`)")
+    spec = registry.get_metric(args.name)
+    direction = "higher is better" if spec.higher_is_better else "lower is better"
+    print(f"{spec.name} (version {spec.version}): {direction}; stored in SI unit '{spec.unit}'")
+    for key, unit in spec.value_units.items():
+        print(f"  value '{key}' is in '{unit}'")
+    print(f"\n{spec.description}\n")
+    print(f"requires: {', '.join(spec.requires) or '-'}")
+    print(f"headline values: {', '.join(spec.headline) or '-'}")
+    params = ", ".join(f"{k}={v!r}" for k, v in spec.params.items()) or "-"
+    print(f"parameters (defaults): {params}")
+    print("reports show rad as degrees, m as cm and ratios as %; records keep SI values (docs/metrics.md)")
+    return 0
+
+
+COMMANDS = {
+    "run": cmd_run,
+    "eval": cmd_eval,
+    "report": cmd_report,
+    "ls": cmd_ls,
+    "metric": cmd_metric,
+    "synth": cmd_synth,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
