@@ -250,7 +250,10 @@ DUMMY_HOI_METHOD = MethodSpec(
     description="Test method: the dummy door plus the pose prior's human, unchanged",
     config_cls=DummyConfig,
     run=_run_dummy_hoi,
-    ablations={"default": Ablation("half the schedule")},
+    ablations={
+        "default": Ablation("half the schedule"),
+        "exact": Ablation("the exact schedule", {"angle_scale": 1.0}),
+    },
     kind="baseline",
 )
 

@@ -28,26 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from arthoi_bench.datasets.synth_artic.assets import list_assets
 from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
 from arthoi_bench.fileio import atomic_write_json
 
 GENERATOR_VERSION = "1"
 
 #: The default set: every real asset and every procedural kind once (12 samples).
-DEFAULT_ASSETS: tuple[str, ...] = (
-    "metaworld-door",
-    "metaworld-drawer",
-    "metaworld-laptop",
-    "kitchen-microwave",
-    "kitchen-hingecabinet",
-    "kitchen-slidecabinet",
-    "proc-cabinet",
-    "proc-fridge",
-    "proc-drawer",
-    "proc-microwave",
-    "proc-laptop",
-    "proc-two_door_cabinet",
-)
+DEFAULT_ASSETS: tuple[str, ...] = tuple(list_assets())
 
 PROMPTS = {
     "door": "A door swings open.",
