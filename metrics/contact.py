@@ -5,7 +5,7 @@ thresholds). Distances are exact point-to-triangle distances to the posed object
 (:func:`point_mesh_distances`), so a wrist above the middle of a large face is measured to the face, not
 to its far vertices. With ground-truth contact frames the records also hold precision, recall and F1 of
 the predicted contact frames. World z-up metres (docs/conventions.md); see
-docs/metrics_motion_contact.md.
+docs/metrics.md.
 """
 
 from __future__ import annotations

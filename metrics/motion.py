@@ -10,7 +10,7 @@ Displacement accounting (both foot-sliding metrics, as CHOIS does it): displacem
 horizontal (xy) move of a joint from frame ``t`` to ``t + 1`` (``t = 0 … T−2``), and it counts as a
 contact displacement when the joint's height above the floor *at frame t* is strictly below the
 joint's threshold. Counts are over (joint, displacement) pairs of the four :data:`FOOT_JOINTS`.
-See docs/metrics_motion_contact.md for the definitions and their sources.
+See docs/metrics.md for the definitions and their sources.
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ overlap and its per-contact depth is a triangle-pair value, so neither is used a
 
 **Scene.** The floor ``z = floor_height`` (depth ``floor − z``) and the optional static scene mesh
 (handled like the object) are reported under separate keys. Records hold SI values: ratios in [0, 1]
-(reports print %), depths in metres (reports print cm). See docs/metrics_penetration.md.
+(reports print %), depths in metres (reports print cm). See docs/metrics.md.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Paper §4.1: X-CLIP similarity between 8 frames sampled at frame sample rate 1.0 and the text prompts;
 the score is the softmax probability of the ground-truth description (higher is better). What the
-paper leaves open is fixed here and written down in ``docs/metrics_xclip.md``:
+paper leaves open is fixed here and written down in ``docs/metrics.md``:
 
 - **Model**: Hugging Face ``XCLIPModel`` + ``XCLIPProcessor`` loaded with ``local_files_only=True`` from a
   local folder (param ``model_path``, else ``$ARTHOI_XCLIP_MODEL``, else the Hugging Face cache entry of
