@@ -1,0 +1,697 @@
+"""Flow-based part segmentation (paper §3.2, DESIGN.md §5): which canonical Gaussians move.
+
+The chain, one function per stage, each usable on its own:
+
+1. :func:`select_frames` — a source and a target frame with enough motion between them.
+2. :func:`classify_motion` — track displacement > τ_d → dynamic, ≤ τ_s → static, else ambiguous.
+3. :func:`kmeans_prompts` — k-means centres of the dynamic / static points → positive / negative prompts.
+4. a :class:`~arthoi_bench.methods.arthoi.prompt_segmenter.PromptSegmenter` run on
+5. :func:`render_canonical` — the canonical object rendered alone (no human occluding it).
+6. :func:`backproject_mask` — splatting-style influence of mask pixels on Gaussians → scores s_d, s_s.
+7. :func:`refine_connectivity` — largest kNN-connected component of each set, the rest reassigned.
+8. :func:`binding_pairs` — quasi-static dynamic Gaussians bound to their nearest static Gaussian.
+9. :func:`segment_parts` — the whole chain on a Sample's inputs.
+
+Image coordinates are ``(u, v)`` = (column, row) with pixel centres at integers; 3D points are world
+coordinates of the canonical (frame-0) object, metres (docs/conventions.md). Here the Gaussians are the
+canonical surface points (the Gaussian model proper is built elsewhere), but stages 6–8 take any
+centres, sizes and opacities.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from arthoi_bench.api.errors import ValidationError
+from arthoi_bench.api.sample import Sample
+from arthoi_bench.geometry.camera import project_points
+from arthoi_bench.methods.arthoi.prompt_segmenter import GrabCutSegmenter, PromptSegmenter
+from arthoi_bench.methods.common.point_tracking import (
+    LucasKanadeTracker,
+    PointTracker,
+    sample_track_points,
+)
+
+__all__ = [
+    "AMBIGUOUS",
+    "DYNAMIC",
+    "STATIC",
+    "CanonicalRender",
+    "FlowSegmentationConfig",
+    "SegmentationResult",
+    "backproject_mask",
+    "binding_pairs",
+    "classify_motion",
+    "kmeans_prompts",
+    "local_spacing",
+    "refine_connectivity",
+    "render_canonical",
+    "segment_parts",
+    "select_frames",
+    "visible_from_depth",
+]
+
+#: Motion labels of :func:`classify_motion`.
+STATIC, DYNAMIC, AMBIGUOUS = 0, 1, -1
+
+
+# ------------------------------------------------------------------------------------ 1. frames
+def select_frames(
+    video: np.ndarray,
+    object_masks: np.ndarray,
+    tracker: PointTracker,
+    t_src: int = 0,
+    tau_d: float = 5.0,
+    motion_factor: float = 3.0,
+    percentile: float = 90.0,
+    n_points: int = 200,
+    rng: np.random.Generator | None = None,
+) -> tuple[int, int]:
+    """Pick a target frame far enough from ``t_src`` for the articulated motion to be measurable.
+
+    Object points sampled at ``t_src`` are tracked to the far end of the video (the last frame, or
+    frame 0 when ``t_src`` is the last). For every frame the ``percentile``-th percentile of the tracked
+    points' displacement from ``t_src`` measures how far the moving part has gone (a high percentile,
+    because the moving part may cover a minority of the object). The target is the **first** frame where
+    it exceeds ``motion_factor · tau_d`` — the moving part is then well past the dynamic threshold while
+    tracks have drifted as little as possible; if no frame reaches it, the frame where it is largest.
+
+    Args:
+        video: (T, H, W, 3) uint8 RGB.
+        object_masks: (T, H, W) bool object masks.
+        tracker: the point tracker.
+        t_src: source frame.
+        tau_d: dynamic threshold τ_d, pixels.
+        motion_factor: the target needs ``motion_factor · tau_d`` pixels of motion.
+        percentile: percentile of the displacement that measures motion, in [0, 100].
+        n_points: points sampled on the object at ``t_src``.
+        rng: passed to :func:`sample_track_points` (None: the strongest corners, deterministic).
+
+    Returns:
+        ``(t_src, t_tgt)`` with ``t_tgt != t_src``.
+    """
+    n_frames = int(video.shape[0])
+    if n_frames < 2:
+        raise ValidationError(f"select_frames: need at least 2 frames, got {n_frames}")
+    if not 0 <= t_src < n_frames:
+        raise ValidationError(f"select_frames: t_src={t_src} outside the video's {n_frames} frames")
+    far_end = n_frames - 1 if t_src < n_frames - 1 else 0
+    points = sample_track_points(object_masks[t_src], video[t_src], n_points, rng=rng)
+    if len(points) == 0:
+        return int(t_src), int(far_end)
+    tracks, visible = tracker.track(video, points, t_src, far_end)
+    displacement = np.linalg.norm(tracks - tracks[:1], axis=-1)  # (T', N)
+    motion = np.array(
+        [
+            np.percentile(d[v], percentile) if v.any() else 0.0
+            for d, v in zip(displacement, visible, strict=True)
+        ]
+    )
+    motion[0] = -np.inf  # the source itself is never a target
+    step = 1 if far_end > t_src else -1
+    reached = np.flatnonzero(motion > motion_factor * tau_d)
+    offset = int(reached[0]) if len(reached) else int(np.argmax(motion))
+    return int(t_src), int(t_src + step * offset)
+
+
+# ------------------------------------------------------------------------------------ 2. motion
+def classify_motion(displacements: np.ndarray, tau_d: float = 5.0, tau_s: float = 2.0) -> np.ndarray:
+    """Label points by their track displacement (paper §3.2, DESIGN.md §5).
+
+    Args:
+        displacements: (N,) displacement magnitudes ‖p_tgt − p_src‖, pixels; NaN where unknown.
+        tau_d: above this a point is :data:`DYNAMIC`, pixels.
+        tau_s: at or below this a point is :data:`STATIC`, pixels (τ_s ≤ τ_d).
+
+    Returns:
+        (N,) int8 labels: :data:`DYNAMIC` (1), :data:`STATIC` (0), :data:`AMBIGUOUS` (−1) for
+        displacements in (τ_s, τ_d] and for NaN.
+    """
+    if tau_s > tau_d:
+        raise ValidationError(f"classify_motion: tau_s={tau_s} must not exceed tau_d={tau_d}")
+    displacements = np.asarray(displacements, dtype=np.float64).reshape(-1)
+    labels = np.full(displacements.shape, AMBIGUOUS, dtype=np.int8)
+    with np.errstate(invalid="ignore"):
+        labels[displacements > tau_d] = DYNAMIC
+        labels[displacements <= tau_s] = STATIC
+    return labels
+
+
+# ------------------------------------------------------------------------------------ 3. prompts
+def _cluster_centres(points: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means centres of ``points`` snapped to their nearest member, duplicates removed (≤ k, 2)."""
+    import warnings
+
+    from scipy.cluster.vq import kmeans2
+    from scipy.spatial import cKDTree
+
+    if k <= 0 or len(points) == 0:
+        return np.zeros((0, 2))
+    if len(points) <= k:
+        return points.copy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # an empty cluster keeps its centre; the snap below handles it
+        centres, _ = kmeans2(points, k, minit="++", seed=rng)
+    # A centre of a non-convex set can fall off the object; snapping puts every prompt on a point.
+    _, nearest = cKDTree(points).query(centres)
+    return points[np.unique(nearest)]
+
+
+def kmeans_prompts(
+    points: np.ndarray, labels: np.ndarray, n_pos: int, n_neg: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster the dynamic and static points; their centres are the segmenter's prompts.
+
+    Clustering reduces the noise of single tracks and spreads the prompts over each set (paper §3.2).
+
+    Args:
+        points: (N, 2) float (u, v) pixel coordinates.
+        labels: (N,) labels of :func:`classify_motion`; ambiguous points are ignored.
+        n_pos: clusters of the dynamic points (at most this many positive prompts).
+        n_neg: clusters of the static points (at most this many negative prompts).
+        rng: seeds k-means++ (reproducible for a seeded generator).
+
+    Returns:
+        ``pos`` (P, 2) and ``neg`` (Q, 2) float pixel coordinates, P ≤ n_pos, Q ≤ n_neg; every prompt is
+        one of the input points.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    labels = np.asarray(labels).reshape(-1)
+    if len(labels) != len(points):
+        raise ValidationError(f"kmeans_prompts: {len(points)} points but {len(labels)} labels")
+    pos = _cluster_centres(points[labels == DYNAMIC], int(n_pos), rng)
+    neg = _cluster_centres(points[labels == STATIC], int(n_neg), rng)
+    return pos, neg
+
+
+# ------------------------------------------------------------------------------------ 5. render
+@dataclass(frozen=True)
+class CanonicalRender:
+    """The canonical object rendered alone with the sample's camera.
+
+    Attributes:
+        image: (H, W, 3) uint8 RGB (Lambert-shaded colours, grey background).
+        depth: (H, W) float32 camera z of the surface, metres; 0 where no surface.
+        mask: (H, W) bool object silhouette (depth > 0).
+        point_visible: (P,) bool canonical points seen by the camera (not occluded, in the image).
+        vertex_visible: (V,) bool canonical mesh vertices seen by the camera.
+    """
+
+    image: np.ndarray
+    depth: np.ndarray
+    mask: np.ndarray
+    point_visible: np.ndarray
+    vertex_visible: np.ndarray
+
+
+@dataclass(frozen=True)
+class _NearestColour:
+    """Texture callable: the colour of the nearest coloured sample (mesh vertex or surface point)."""
+
+    tree: Any  # scipy.spatial.cKDTree over the samples
+    colours: np.ndarray  # (S, 3) float RGB in [0, 1]
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        _, nearest = self.tree.query(np.asarray(points, dtype=np.float64))
+        return self.colours[nearest]
+
+
+def visible_from_depth(
+    points: np.ndarray, depth_map: np.ndarray, K: np.ndarray, world2cam: np.ndarray, tolerance: float = 0.01
+) -> np.ndarray:
+    """(N,) bool: a point lies inside the image and not behind the rendered surface.
+
+    A point is seen when its camera z is at most ``tolerance`` metres behind the depth at its pixel,
+    plus the largest depth step from that pixel to its 8 neighbours: at 1–2 cm per pixel of footprint,
+    a slanted surface's depth changes that much across one pixel, and rounding to a pixel would
+    otherwise hide half of it.
+    """
+    uv, z = project_points(np.asarray(points, dtype=np.float64), K, world2cam)
+    height, width = depth_map.shape
+    col, row = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+    inside = (z > 0) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    surface = np.where(depth_map > 0, depth_map, np.nan).astype(np.float64)
+    padded = np.pad(surface, 1, constant_values=np.nan)
+    steps = np.stack(
+        [np.abs(padded[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width] - surface)
+         for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
+    )  # fmt: skip
+    with np.errstate(invalid="ignore"):
+        slack = np.nan_to_num(np.nanmax(np.where(np.isnan(steps), -np.inf, steps), axis=0), posinf=0.0)
+    visible = np.zeros(len(points), dtype=bool)
+    r, c = row[inside], col[inside]
+    visible[inside] = np.isfinite(surface[r, c]) & (z[inside] <= surface[r, c] + tolerance + slack[r, c])
+    return visible
+
+
+def render_canonical(sample: Sample, supersample: int = 2, tolerance: float = 0.01) -> CanonicalRender:
+    """Render the canonical (frame-0) object alone with the sample's camera; the segmenter's input.
+
+    Colour: the ray caster asks a texture for the colour at each hit point; ours answers with the colour
+    of the nearest coloured sample among the canonical mesh vertices and surface points (nearest-sample
+    lookup, not barycentric: the renderer's texture callable receives points, not faces, and the dense
+    surface points carry the texture far more finely than a coarse mesh's vertices). Shading is the
+    renderer's Lambert term, close to what the video shows.
+
+    Args:
+        sample: the sample (only ``camera`` and ``canonical_object`` are read).
+        supersample: colour samples per pixel along each axis (anti-aliasing).
+        tolerance: visibility depth tolerance, metres (see :func:`visible_from_depth`).
+
+    Returns:
+        The render and the visibility of the canonical points and vertices.
+    """
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from arthoi_bench.render.raycast import PinholeCamera, RenderPart, SceneRenderer
+
+    canonical, camera = sample.canonical_object, sample.camera
+    samples = np.concatenate([canonical.vertices, canonical.points]).astype(np.float64)
+    colours = np.concatenate([canonical.vertex_colors, canonical.point_colors]).astype(np.float64) / 255.0
+    texture = _NearestColour(cKDTree(samples), colours)
+    mesh = trimesh.Trimesh(canonical.vertices, canonical.faces, process=False)
+    pinhole = PinholeCamera(camera.K, camera.world2cam, camera.width, camera.height)
+    renderer = SceneRenderer([RenderPart(mesh, texture, 1)], pinhole, supersample=supersample)
+    out = renderer.render([np.eye(4)])  # the canonical object is already in world coordinates
+    return CanonicalRender(
+        image=out.rgb,
+        depth=out.depth,
+        mask=out.depth > 0,
+        point_visible=visible_from_depth(canonical.points, out.depth, camera.K, camera.world2cam, tolerance),
+        vertex_visible=visible_from_depth(
+            canonical.vertices, out.depth, camera.K, camera.world2cam, tolerance
+        ),
+    )
+
+
+# ------------------------------------------------------------------------------------ 6. back-projection
+def local_spacing(points: np.ndarray, k: int = 4) -> np.ndarray:
+    """(N,) mean distance of each point to its ``k`` nearest neighbours, metres (a Gaussian's size)."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=np.float64)
+    k = min(k, len(points) - 1)
+    if k < 1:
+        return np.zeros(len(points))
+    distance, _ = cKDTree(points).query(points, k=k + 1)
+    return distance[:, 1:].mean(axis=1)
+
+
+def backproject_mask(
+    mask: np.ndarray,
+    means: np.ndarray,
+    radii: np.ndarray,
+    opacities: np.ndarray,
+    camera: Any,
+    region: np.ndarray | None = None,
+    k: int = 8,
+    min_sigma_px: float = 0.5,
+    cutoff_sigma: float = 3.0,
+    max_alpha: float = 0.99,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Splatting-style influence of mask pixels on Gaussians (paper §3.2, "Back Projection").
+
+    Each Gaussian i is an isotropic 2D splat at its projected centre with σ_i = f · r_i / z_i pixels
+    (at least ``min_sigma_px``). For every pixel, its ``k`` nearest projected centres are composited
+    front to back as in 3DGS: α_i = min(o_i · exp(−d_i² / 2σ_i²), ``max_alpha``) (zero beyond
+    ``cutoff_sigma`` σ_i), weight w_i = α_i · Π_{j nearer than i} (1 − α_j). So a Gaussian gets weight
+    from the pixels near its centre, in proportion to its opacity, unless Gaussians in front of it hide
+    it. A pixel's weights add to s_d if the pixel is in ``mask``, else to s_s; the assignment is s_d > s_s.
+
+    Args:
+        mask: (H, W) bool dynamic-part mask.
+        means: (N, 3) Gaussian centres, world, metres.
+        radii: (N,) isotropic Gaussian scales (standard deviations), metres.
+        opacities: (N,) opacities in [0, 1].
+        camera: anything with ``K`` (3, 3) and ``world2cam`` (4, 4) (a Sample's camera).
+        region: (H, W) bool pixels that vote (e.g. the object silhouette, so that background pixels next
+            to the silhouette do not vote "static"); None → every pixel.
+        k: Gaussians composited per pixel.
+        min_sigma_px: smallest splat σ, pixels (a splat must reach at least its pixel).
+        cutoff_sigma: splats end at this many σ.
+        max_alpha: clamp of α (3DGS's 0.99), so a single splat never hides everything behind it.
+
+    Returns:
+        ``s_dynamic`` (N,) and ``s_static`` (N,) float64 accumulated weights (pixels × weight).
+    """
+    from scipy.spatial import cKDTree
+
+    mask = np.asarray(mask, dtype=bool)
+    means = np.asarray(means, dtype=np.float64).reshape(-1, 3)
+    n = len(means)
+    radii = np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,))
+    opacities = np.broadcast_to(np.asarray(opacities, dtype=np.float64), (n,))
+    s_dynamic, s_static = np.zeros(n), np.zeros(n)
+    uv, z = project_points(means, np.asarray(camera.K, float), np.asarray(camera.world2cam, float))
+    in_front = np.flatnonzero(z > 1e-6)
+    if len(in_front) == 0 or k < 1:
+        return s_dynamic, s_static
+    focal = float(np.sqrt(camera.K[0, 0] * camera.K[1, 1]))
+    sigma = np.maximum(focal * radii[in_front] / z[in_front], min_sigma_px)
+    height, width = mask.shape
+    voting = np.ones_like(mask) if region is None else np.asarray(region, dtype=bool)
+    rows, cols = np.nonzero(voting)
+    pixels = np.stack([cols, rows], axis=1).astype(np.float64)
+    k = min(k, len(in_front))
+    distance, nearest = cKDTree(uv[in_front]).query(
+        pixels, k=k, distance_upper_bound=cutoff_sigma * float(sigma.max())
+    )
+    distance, nearest = distance.reshape(len(pixels), k), nearest.reshape(len(pixels), k)
+    found = nearest < len(in_front)  # cKDTree marks missing neighbours with index == n
+    nearest = np.where(found, nearest, 0)
+    sig = sigma[nearest]
+    alpha = opacities[in_front][nearest] * np.exp(-0.5 * (np.where(found, distance, 0.0) / sig) ** 2)
+    alpha = np.where(found & (distance <= cutoff_sigma * sig), np.minimum(alpha, max_alpha), 0.0)
+    # Front-to-back order among each pixel's k splats, then exclusive transmittance.
+    order = np.argsort(np.where(found, z[in_front][nearest], np.inf), axis=1, kind="stable")
+    alpha = np.take_along_axis(alpha, order, axis=1)
+    nearest = np.take_along_axis(nearest, order, axis=1)
+    transmittance = np.cumprod(
+        np.concatenate([np.ones((len(pixels), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
+    )
+    weight = alpha * transmittance
+    in_mask = mask[rows, cols]
+    gaussian = in_front[nearest]
+    s_dynamic += np.bincount(gaussian[in_mask].ravel(), weight[in_mask].ravel(), minlength=n)
+    s_static += np.bincount(gaussian[~in_mask].ravel(), weight[~in_mask].ravel(), minlength=n)
+    return s_dynamic, s_static
+
+
+# ------------------------------------------------------------------------------------ 7. connectivity
+def refine_connectivity(means: np.ndarray, is_dynamic: np.ndarray, k: int = 8) -> np.ndarray:
+    """Keep the largest kNN-connected component of each set; reassign the rest (paper §3.2).
+
+    The graph links each centre to its ``k`` nearest centres (symmetrised) when both are in the same
+    set. Members outside their set's largest component go to the set whose largest component's centroid
+    is nearer in 3D (which may be their own set: an island nearer its own set's centroid stays).
+
+    Args:
+        means: (N, 3) Gaussian centres, metres.
+        is_dynamic: (N,) bool current assignment.
+        k: neighbours per centre.
+
+    Returns:
+        (N,) bool refined assignment.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    means = np.asarray(means, dtype=np.float64).reshape(-1, 3)
+    is_dynamic = np.asarray(is_dynamic, dtype=bool).reshape(-1)
+    n = len(means)
+    if n < 2 or is_dynamic.all() or not is_dynamic.any():
+        return is_dynamic.copy()
+    k = min(k, n - 1)
+    _, neighbours = cKDTree(means).query(means, k=k + 1)
+    source = np.repeat(np.arange(n), k)
+    target = neighbours[:, 1:].reshape(-1)
+    same = is_dynamic[source] == is_dynamic[target]
+    graph = coo_matrix((np.ones(int(same.sum())), (source[same], target[same])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    core = np.zeros(n, dtype=bool)
+    centroids = {}
+    for label in (True, False):
+        members = np.flatnonzero(is_dynamic == label)
+        largest = np.argmax(np.bincount(component[members]))
+        kept = members[component[members] == largest]
+        core[kept] = True
+        centroids[label] = means[kept].mean(axis=0)
+    refined = is_dynamic.copy()
+    rest = np.flatnonzero(~core)
+    to_dynamic = np.linalg.norm(means[rest] - centroids[True], axis=1)
+    to_static = np.linalg.norm(means[rest] - centroids[False], axis=1)
+    refined[rest] = to_dynamic < to_static
+    return refined
+
+
+# ------------------------------------------------------------------------------------ 8. binding
+def binding_pairs(
+    tracks: np.ndarray,
+    visible: np.ndarray,
+    point_to_gaussian: np.ndarray,
+    means: np.ndarray,
+    is_dynamic: np.ndarray,
+    percentile: float = 10.0,
+    min_px: float = 1.0,
+    radius: float = 0.05,
+) -> np.ndarray:
+    """Quasi-static binding pairs E (paper §3.2, eq. for 𝓔; DESIGN.md §5).
+
+    A dynamic point's motion is its displacement from the first to the last frame of ``tracks``
+    (points not visible at both ends are skipped: a lost track understates its motion). Points moving
+    less than the ``percentile``-th percentile of the dynamic points' motion — with the threshold at
+    least ``min_px`` pixels, so that a percentile inside the tracking noise still selects the hinge-side
+    points ("min 1 px") — are quasi-static; their dynamic Gaussians are each bound to the nearest static
+    Gaussian within ``radius``.
+
+    Args:
+        tracks: (T, N, 2) pixel tracks of the dynamic points (row 0 the source frame).
+        visible: (T, N) bool.
+        point_to_gaussian: (N,) int Gaussian index of each point, −1 for none.
+        means: (G, 3) Gaussian centres, metres.
+        is_dynamic: (G,) bool part assignment.
+        percentile: motion percentile below which a point is quasi-static, in [0, 100].
+        min_px: smallest motion threshold, pixels.
+        radius: largest distance of a bound static Gaussian, metres.
+
+    Returns:
+        (E, 2) int64 pairs (dynamic Gaussian, static Gaussian), sorted, without duplicates.
+    """
+    from scipy.spatial import cKDTree
+
+    tracks = np.asarray(tracks, dtype=np.float64)
+    visible = np.asarray(visible, dtype=bool)
+    point_to_gaussian = np.asarray(point_to_gaussian, dtype=np.int64).reshape(-1)
+    means = np.asarray(means, dtype=np.float64).reshape(-1, 3)
+    is_dynamic = np.asarray(is_dynamic, dtype=bool).reshape(-1)
+    empty = np.zeros((0, 2), dtype=np.int64)
+    if tracks.ndim != 3 or tracks.shape[1] != len(point_to_gaussian) or visible.shape != tracks.shape[:2]:
+        raise ValidationError(
+            f"binding_pairs: tracks {tracks.shape}, visible {visible.shape} and "
+            f"point_to_gaussian {point_to_gaussian.shape} disagree"
+        )
+    usable = visible[0] & visible[-1]
+    if not usable.any() or is_dynamic.all() or not is_dynamic.any():
+        return empty
+    motion = np.linalg.norm(tracks[-1] - tracks[0], axis=-1)
+    threshold = max(float(np.percentile(motion[usable], percentile)), float(min_px))
+    quasi_static = usable & (motion <= threshold) & (point_to_gaussian >= 0)
+    gaussians = np.unique(point_to_gaussian[quasi_static])
+    gaussians = gaussians[is_dynamic[gaussians]]
+    if len(gaussians) == 0:
+        return empty
+    static = np.flatnonzero(~is_dynamic)
+    distance, nearest = cKDTree(means[static]).query(means[gaussians], distance_upper_bound=radius)
+    bound = np.isfinite(distance)
+    return np.stack([gaussians[bound], static[nearest[bound]]], axis=1).astype(np.int64)
+
+
+# ------------------------------------------------------------------------------------ 9. the chain
+@dataclass(frozen=True)
+class FlowSegmentationConfig:
+    """Settings of :func:`segment_parts` (defaults: the paper and DESIGN.md §5 where they say).
+
+    Attributes:
+        tau_d: dynamic threshold τ_d, pixels.
+        tau_s: static threshold τ_s, pixels.
+        t_src: source frame.
+        motion_factor: the target frame needs this many τ_d of motion (see :func:`select_frames`).
+        n_track_points: points sampled on the object mask at ``t_src``.
+        min_point_distance: smallest distance between sampled points, pixels.
+        n_pos: positive prompts (k-means clusters of the dynamic points).
+        n_neg: negative prompts (clusters of the static points).
+        render_supersample: colour samples per pixel axis of the canonical render.
+        splat_k: Gaussians composited per pixel in :func:`backproject_mask`.
+        splat_scale: Gaussian σ as a multiple of the local point spacing.
+        min_seen_weight: a Gaussian whose pixel weight s_d + s_s is below this is unseen (hidden
+            Gaussians still collect the tiny weight the 0.99 α clamp lets through; a visible one collects
+            about 2πσ², σ in pixels).
+        fill_unseen: unseen Gaussians (the back and inside of the object) within ``fill_radius`` local
+            spacings of a seen Gaussian take its label (beyond the paper, which leaves them to the
+            connectivity step: a closed door's back is then static); the others are static. Done before
+            the connectivity refinement.
+        fill_radius: reach of ``fill_unseen``, in median local point spacings (the back of a thin
+            panel is about one spacing behind its front; a cabinet's inside is farther).
+        refine_k: neighbours in the connectivity graph.
+        binding_percentile: quasi-static motion percentile.
+        binding_min_px: smallest quasi-static threshold, pixels.
+        binding_radius: binding radius r, metres.
+        match_px: a tracked point maps to the nearest visible Gaussian within this distance, pixels.
+        seed: seeds point sampling and k-means.
+    """
+
+    tau_d: float = 5.0
+    tau_s: float = 2.0
+    t_src: int = 0
+    motion_factor: float = 3.0
+    n_track_points: int = 400
+    min_point_distance: float = 2.0
+    n_pos: int = 8
+    n_neg: int = 8
+    render_supersample: int = 2
+    splat_k: int = 16
+    splat_scale: float = 1.5
+    min_seen_weight: float = 0.05
+    fill_unseen: bool = True
+    fill_radius: float = 2.0
+    refine_k: int = 8
+    binding_percentile: float = 10.0
+    binding_min_px: float = 1.0
+    binding_radius: float = 0.05
+    match_px: float = 1.5
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SegmentationResult:
+    """Output of :func:`segment_parts`.
+
+    Attributes:
+        point_is_dynamic: (P,) bool assignment of the canonical points (the Gaussians here).
+        pos_prompts: (P', 2) float positive prompts, pixels in the canonical render.
+        neg_prompts: (Q', 2) float negative prompts.
+        t_src: source frame.
+        t_tgt: target frame.
+        binding_pairs: (E, 2) int (dynamic point, static point) indices into the canonical points.
+        dynamic_mask: (H, W) bool segmenter output on the canonical render.
+        diagnostics: counts and intermediate arrays (see :func:`segment_parts`).
+    """
+
+    point_is_dynamic: np.ndarray
+    pos_prompts: np.ndarray
+    neg_prompts: np.ndarray
+    t_src: int
+    t_tgt: int
+    binding_pairs: np.ndarray
+    dynamic_mask: np.ndarray
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+
+def _map_to_gaussians(
+    uv_points: np.ndarray, uv_gaussians: np.ndarray, candidates: np.ndarray, max_px: float
+) -> np.ndarray:
+    """(N,) index of the nearest candidate Gaussian within ``max_px`` of each 2D point, −1 for none."""
+    from scipy.spatial import cKDTree
+
+    result = -np.ones(len(uv_points), dtype=np.int64)
+    ok = np.isfinite(uv_points).all(axis=1)
+    if len(candidates) == 0 or not ok.any():
+        return result
+    distance, nearest = cKDTree(uv_gaussians[candidates]).query(uv_points[ok], distance_upper_bound=max_px)
+    found = np.isfinite(distance)
+    result[np.flatnonzero(ok)[found]] = candidates[nearest[found]]
+    return result
+
+
+def segment_parts(
+    sample: Sample,
+    tracker: PointTracker | None = None,
+    segmenter: PromptSegmenter | None = None,
+    config: FlowSegmentationConfig | None = None,
+) -> SegmentationResult:
+    """Flow-based part segmentation of a Sample's canonical object (stages 1–8 of this module).
+
+    Reads only inputs: ``video``, ``masks.object``, ``camera`` and ``canonical_object``.
+
+    Args:
+        sample: the sample (as a method sees it).
+        tracker: point tracker (default :class:`LucasKanadeTracker`).
+        segmenter: prompt segmenter (default :class:`GrabCutSegmenter`).
+        config: settings.
+
+    Returns:
+        The assignment of the canonical points, prompts, frames, binding pairs and diagnostics:
+        ``n_tracked``, ``n_dynamic_tracks``, ``n_static_tracks``, ``n_ambiguous_tracks``,
+        ``n_unseen`` (Gaussians with no pixel weight), ``n_refined`` (changed by connectivity),
+        ``s_dynamic`` / ``s_static`` (P,), ``render`` (:class:`CanonicalRender`), ``segmenter_path``.
+    """
+    config = config or FlowSegmentationConfig()
+    tracker = tracker or LucasKanadeTracker()
+    segmenter = segmenter or GrabCutSegmenter()
+    rng = np.random.default_rng(config.seed)
+    video, object_masks, camera = sample.video, sample.masks.object, sample.camera
+    canonical = sample.canonical_object
+
+    t_src, t_tgt = select_frames(
+        video, object_masks, tracker, t_src=config.t_src, tau_d=config.tau_d,
+        motion_factor=config.motion_factor,
+    )  # fmt: skip
+    points = sample_track_points(
+        object_masks[t_src], video[t_src], config.n_track_points, config.min_point_distance
+    )
+    tracks, visible = tracker.track(video, points, t_src, t_tgt)
+    displacement = np.linalg.norm(tracks[-1] - tracks[0], axis=-1)
+    displacement[~(visible[0] & visible[-1])] = np.nan  # a lost track says nothing about its end
+    labels = classify_motion(displacement, config.tau_d, config.tau_s)
+
+    # Prompts and the point → Gaussian map live in the canonical (frame-0) image.
+    if t_src == 0:
+        points0, known0 = points, visible[0]
+    else:
+        back, back_visible = tracker.track(video, points, t_src, 0)
+        points0, known0 = back[-1], back_visible[-1]
+    usable = known0 & (labels != AMBIGUOUS)
+    pos, neg = kmeans_prompts(points0[usable], labels[usable], config.n_pos, config.n_neg, rng)
+
+    render = render_canonical(sample, supersample=config.render_supersample)
+    segment_with_info = getattr(segmenter, "segment_with_info", None)
+    if segment_with_info is not None:
+        dynamic_mask, segmenter_path = segment_with_info(render.image, pos, neg, render.mask)
+    else:
+        dynamic_mask, segmenter_path = segmenter.segment(render.image, pos, neg, render.mask), "segment"
+    dynamic_mask = np.asarray(dynamic_mask, dtype=bool) & render.mask
+
+    means = canonical.points.astype(np.float64)
+    radii = config.splat_scale * local_spacing(means)
+    s_dynamic, s_static = backproject_mask(
+        dynamic_mask, means, radii, np.ones(len(means)), camera, region=render.mask, k=config.splat_k
+    )
+    seen = (s_dynamic + s_static) >= config.min_seen_weight
+    is_dynamic = seen & (s_dynamic > s_static)
+    if config.fill_unseen and seen.any() and not seen.all():
+        from scipy.spatial import cKDTree
+
+        reach = config.fill_radius * float(np.median(radii / config.splat_scale))
+        distance, nearest = cKDTree(means[seen]).query(means[~seen], distance_upper_bound=reach)
+        near = np.isfinite(distance)
+        unseen = np.flatnonzero(~seen)
+        is_dynamic[unseen[near]] = is_dynamic[np.flatnonzero(seen)[nearest[near]]]
+    refined = refine_connectivity(means, is_dynamic, k=config.refine_k)
+
+    uv_means, _ = project_points(means, camera.K, camera.world2cam)
+    point_to_gaussian = _map_to_gaussians(
+        np.where(known0[:, None], points0, np.nan), uv_means, np.flatnonzero(render.point_visible),
+        config.match_px,
+    )  # fmt: skip
+    dynamic_tracks = labels == DYNAMIC
+    pairs = binding_pairs(
+        tracks[:, dynamic_tracks], visible[:, dynamic_tracks], point_to_gaussian[dynamic_tracks], means,
+        refined, config.binding_percentile, config.binding_min_px, config.binding_radius,
+    )  # fmt: skip
+    diagnostics = {
+        "n_tracked": int(len(points)),
+        "n_dynamic_tracks": int((labels == DYNAMIC).sum()),
+        "n_static_tracks": int((labels == STATIC).sum()),
+        "n_ambiguous_tracks": int((labels == AMBIGUOUS).sum()),
+        "n_unseen": int((~seen).sum()),
+        "n_refined": int((refined != is_dynamic).sum()),
+        "s_dynamic": s_dynamic,
+        "s_static": s_static,
+        "render": render,
+        "segmenter_path": segmenter_path,
+    }
+    return SegmentationResult(
+        point_is_dynamic=refined,
+        pos_prompts=pos,
+        neg_prompts=neg,
+        t_src=t_src,
+        t_tgt=t_tgt,
+        binding_pairs=pairs,
+        dynamic_mask=dynamic_mask,
+        diagnostics=diagnostics,
+    )

@@ -1,0 +1,297 @@
+"""Flow-based part segmentation: each stage on a case with a known answer, then the chain on synth-artic."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from arthoi_bench.methods.arthoi.flow_segmentation import (
+    AMBIGUOUS,
+    DYNAMIC,
+    STATIC,
+    backproject_mask,
+    binding_pairs,
+    classify_motion,
+    kmeans_prompts,
+    refine_connectivity,
+    render_canonical,
+    segment_parts,
+    select_frames,
+)
+from arthoi_bench.methods.arthoi.prompt_segmenter import (
+    GrabCutSegmenter,
+    SamSegmenter,
+    SegmenterUnavailable,
+    geodesic_segment,
+    sam_point_prompts,
+)
+
+CAMERA = SimpleNamespace(K=np.array([[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]]), world2cam=np.eye(4))
+HEIGHT, WIDTH = 48, 64
+
+
+def test_classify_motion_thresholds():
+    d = np.array([0.0, 2.0, 2.01, 5.0, 5.01, 30.0, np.nan])
+    labels = classify_motion(d, tau_d=5.0, tau_s=2.0)
+    assert labels.tolist() == [STATIC, STATIC, AMBIGUOUS, AMBIGUOUS, DYNAMIC, DYNAMIC, AMBIGUOUS]
+
+
+def test_kmeans_prompts_centres_on_members():
+    rng = np.random.default_rng(0)
+    blobs = np.array([[10.0, 10.0], [50.0, 10.0], [10.0, 40.0], [50.0, 40.0]])
+    points = np.concatenate([c + rng.normal(0, 1.0, (40, 2)) for c in blobs])
+    labels = np.repeat([DYNAMIC, DYNAMIC, STATIC, STATIC], 40)
+    labels[5] = AMBIGUOUS
+    pos, neg = kmeans_prompts(points, labels, 2, 2, np.random.default_rng(1))
+    assert pos.shape == (2, 2) and neg.shape == (2, 2)
+    for prompts, centres in ((pos, blobs[:2]), (neg, blobs[2:])):
+        nearest = np.linalg.norm(prompts[:, None] - centres[None], axis=-1).min(axis=0)
+        assert nearest.max() < 1.5  # one prompt per blob, near its centre
+        assert all((np.abs(points - p).sum(axis=1) == 0).any() for p in prompts)  # snapped to a point
+    again = kmeans_prompts(points, labels, 2, 2, np.random.default_rng(1))
+    assert np.array_equal(again[0], pos) and np.array_equal(again[1], neg)
+    few_pos, no_neg = kmeans_prompts(points[:3], np.array([DYNAMIC] * 3), 8, 8, np.random.default_rng(0))
+    assert len(few_pos) == 3 and no_neg.shape == (0, 2)
+
+
+class _ScriptedTracker:
+    """Moves the points with u > 32 by ``speed`` px per frame to the right; the rest stay."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def track(self, video, points, t_src, t_tgt):
+        step = 1 if t_tgt >= t_src else -1
+        frames = np.arange(t_src, t_tgt + step, step)
+        moving = points[:, 0] > 32
+        offsets = self.speed * np.abs(frames - t_src)[:, None] * moving[None]
+        tracks = np.repeat(points[None], len(frames), axis=0)
+        tracks[..., 0] += offsets
+        return tracks, np.ones(tracks.shape[:2], dtype=bool)
+
+
+def test_select_frames_first_frame_past_three_tau():
+    rng = np.random.default_rng(0)
+    video = rng.integers(0, 255, (12, HEIGHT, WIDTH, 3), dtype=np.uint8)
+    masks = np.zeros((12, HEIGHT, WIDTH), dtype=bool)
+    masks[:, 8:40, 8:56] = True
+    # Half the points move 2 px/frame: the 90th percentile passes 3·τ_d = 15 px first at frame 8.
+    assert select_frames(video, masks, _ScriptedTracker(2.0), t_src=0, tau_d=5.0) == (0, 8)
+    # Never enough motion: the frame of the most motion (the last), backwards from the last frame too.
+    assert select_frames(video, masks, _ScriptedTracker(0.1), t_src=0) == (0, 11)
+    assert select_frames(video, masks, _ScriptedTracker(0.1), t_src=11) == (11, 0)
+
+
+def test_backproject_mask_halves_and_occlusion():
+    # Two fronto-parallel sheets at z = 2 m: left half (x < 0) and right half; a hidden copy of the left
+    # sheet at z = 3 m that projects onto the right half (x · 3/2), so it is occluded by the right sheet.
+    xs, ys = np.meshgrid(np.arange(-0.6, 0.6, 0.04), np.arange(-0.4, 0.4, 0.04))
+    sheet = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, 2.0)], axis=1)
+    hidden = sheet[sheet[:, 0] > 0.05] * np.array([1.5, 1.5, 1.5])
+    hidden = hidden[hidden[:, 0] / hidden[:, 2] < 0.28]
+    means = np.concatenate([sheet, hidden])
+    mask = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    mask[:, : int(CAMERA.K[0, 2]) + 1] = True  # u ≤ 31.5: the x < 0 half
+    s_d, s_s = backproject_mask(mask, means, np.full(len(means), 0.04), np.ones(len(means)), CAMERA, k=16)
+    front = np.arange(len(sheet))
+    uv_u = 50 * means[front, 0] / 2 + 31.5
+    away = np.abs(uv_u - 31.5) > 2  # clear of the boundary
+    seen = (s_d + s_s)[front] > 0.05
+    assert np.array_equal((s_d > s_s)[front][away & seen], means[front, 0][away & seen] < 0)
+    # σ = 1 px splats one pixel apart: each gets about a pixel's worth; the hidden ones nearly nothing.
+    visible_weight = (s_d + s_s)[front]
+    hidden_weight = (s_d + s_s)[len(sheet) :]
+    assert np.median(visible_weight) > 0.3 and hidden_weight.max() < 0.1
+    # Opacity 0: no weight at all; behind the camera: ignored.
+    s_d0, s_s0 = backproject_mask(mask, means, 0.02, np.zeros(len(means)), CAMERA)
+    assert not s_d0.any() and not s_s0.any()
+    behind = backproject_mask(mask, means * np.array([1, 1, -1]), 0.02, 1.0, CAMERA)
+    assert not behind[0].any() and not behind[1].any()
+
+
+def test_refine_connectivity_islands_go_to_nearer_centroid():
+    rng = np.random.default_rng(0)
+    left = rng.uniform([0, 0, 0], [1, 1, 0.05], (400, 3))
+    right = rng.uniform([1.3, 0, 0], [2.3, 1, 0.05], (400, 3))
+    means = np.concatenate([left, right])
+    is_dynamic = np.arange(800) >= 400
+    noisy = is_dynamic.copy()
+    island = np.flatnonzero(np.linalg.norm(left[:, :2] - [0.3, 0.5], axis=1) < 0.12)  # dynamic islet in left
+    noisy[island] = True
+    stray = 400 + np.flatnonzero(np.linalg.norm(right[:, :2] - [2.0, 0.5], axis=1) < 0.1)
+    noisy[stray] = False
+    assert len(island) > 3 and len(stray) > 3
+    refined = refine_connectivity(means, noisy, k=8)
+    assert np.array_equal(refined, is_dynamic)
+    assert np.array_equal(refine_connectivity(means, np.zeros(800, bool)), np.zeros(800, bool))
+
+
+def test_binding_pairs_quasi_static_to_nearest_static():
+    # Gaussians: static at x = 0 (0..4), dynamic at x = 0.02 (5..9) and x = 0.5 (10..14).
+    means = np.array([[x, y, 0.0] for x in (0.0, 0.02, 0.5) for y in np.arange(5) * 0.1])
+    is_dynamic = np.arange(15) >= 5
+    # 20 tracked dynamic points: 10 slow ones near the hinge (→ Gaussians 5..9), 10 fast ones (→ 10..14).
+    motion = np.concatenate([np.linspace(0.2, 3.0, 10), np.linspace(10, 20, 10)])
+    tracks = np.zeros((3, 20, 2))
+    tracks[-1, :, 0] = motion
+    tracks[1, :, 0] = motion / 2
+    visible = np.ones((3, 20), dtype=bool)
+    point_to_gaussian = np.concatenate([np.repeat(np.arange(5, 10), 2), np.repeat(np.arange(10, 15), 2)])
+    # 10th percentile of the motion is ≈ 0.5 px < 1 px, so the threshold is 1 px: points 0..3 (0.2..1.13 px
+    # → 0.2, 0.51, 0.82 and 1.13): the first three → Gaussians 5 and 6.
+    pairs = binding_pairs(tracks, visible, point_to_gaussian, means, is_dynamic, 10.0, 1.0, 0.05)
+    assert pairs.tolist() == [[5, 0], [6, 1]]
+    # A lost point is skipped; a radius too small binds nothing; min_px 2.5 reaches Gaussian 7 too.
+    visible[-1, 0] = False
+    assert binding_pairs(tracks, visible, point_to_gaussian, means, is_dynamic).tolist() == [[5, 0], [6, 1]]
+    assert len(binding_pairs(tracks, visible, point_to_gaussian, means, is_dynamic, radius=0.01)) == 0
+    wide = binding_pairs(tracks, visible, point_to_gaussian, means, is_dynamic, min_px=2.5)
+    assert wide.tolist() == [[5, 0], [6, 1], [7, 2], [8, 3]]  # motion ≤ 2.5 px: points 0..7
+
+
+def _two_tone(seed: int = 0, noise: float = 12.0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    image = np.empty((HEIGHT, WIDTH, 3), dtype=np.float64)
+    image[:, :32] = (200, 60, 60)
+    image[:, 32:] = (60, 60, 200)
+    image = np.clip(image + rng.normal(0, noise, image.shape), 0, 255).astype(np.uint8)
+    region = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    region[4:44, 4:60] = True
+    return image, region
+
+
+def test_grabcut_segments_prompted_half_deterministically():
+    image, region = _two_tone()
+    pos = np.array([[10.0, 10.0], [20.0, 30.0], [12.0, 40.0]])
+    neg = np.array([[45.0, 10.0], [55.0, 35.0]])
+    segmenter = GrabCutSegmenter()
+    mask, path = segmenter.segment_with_info(image, pos, neg, region)
+    truth = region.copy()
+    truth[:, 32:] = False
+    # On this image GrabCut returns no foreground beyond the discs (its degenerate case, not understood
+    # yet); the geodesic fallback then answers. Either path must give the prompted half.
+    assert path in ("grabcut", "geodesic")
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.9  # 0.93 (geodesic) when written
+    assert not (mask & ~region).any()
+    assert np.array_equal(segmenter.segment(image, pos, neg, region), mask)
+    assert not segmenter.segment(image, np.zeros((0, 2)), neg, region).any()
+
+
+def test_geodesic_fallback_splits_at_colour_edge():
+    image, region = _two_tone(noise=3.0)
+    mask = geodesic_segment(
+        image, np.array([[6.0, 6.0]]), np.array([[57.0, 41.0]]), region, colour_weight=0.2
+    )
+    truth = region.copy()
+    truth[:, 32:] = False
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.9
+    # Flat image: GrabCut has nothing to learn; the answer must still be a valid split of the region.
+    flat = np.full((HEIGHT, WIDTH, 3), 128, dtype=np.uint8)
+    mask, path = GrabCutSegmenter().segment_with_info(
+        flat, np.array([[10.0, 24.0]]), np.array([[50.0, 24.0]]), region
+    )
+    assert not (mask & ~region).any() and mask[24, 10] and not mask[24, 50]
+    if path == "geodesic":  # Voronoi split of the region between the two prompts
+        assert mask[24, 29] and not mask[24, 31]
+
+
+def test_sam_missing_checkpoint_and_package(tmp_path):
+    image, region = _two_tone()
+    with pytest.raises(SegmenterUnavailable, match="checkpoint"):
+        SamSegmenter(tmp_path / "missing.pth").segment(
+            image, np.array([[10.0, 10.0]]), np.zeros((0, 2)), region
+        )
+    checkpoint = tmp_path / "sam_vit_b.pth"
+    checkpoint.write_bytes(b"not a checkpoint")
+    try:
+        import segment_anything  # noqa: F401
+
+        pytest.skip("segment-anything imports here; the missing-package path cannot be tested")
+    except Exception:
+        pass
+    with pytest.raises(SegmenterUnavailable, match="torchvision|segment-anything"):
+        SamSegmenter(checkpoint).segment(image, np.array([[10.0, 10.0]]), np.zeros((0, 2)), region)
+
+
+class _FakePredictor:
+    def __init__(self, masks: np.ndarray, scores: np.ndarray) -> None:
+        self.masks, self.scores, self.calls = masks, scores, []
+
+    def set_image(self, image):
+        self.image = image
+
+    def predict(self, point_coords, point_labels, multimask_output):
+        self.calls.append((point_coords, point_labels, multimask_output))
+        return self.masks, self.scores, np.zeros((3, 256, 256))
+
+
+def test_sam_prompt_conversion_and_mask_choice():
+    coords, labels = sam_point_prompts(np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[5.0, 6.0]]))
+    assert coords.dtype == np.float32 and coords.tolist() == [[1, 2], [3, 4], [5, 6]]
+    assert labels.tolist() == [1, 1, 0]
+    image, region = _two_tone()
+    masks = np.zeros((3, HEIGHT, WIDTH), dtype=bool)
+    masks[0, 0:4, :] = True  # best score but entirely outside the region → empty after restriction
+    masks[1, :, :32] = True
+    masks[2, :, :] = True
+    fake = _FakePredictor(masks, np.array([0.99, 0.9, 0.5]))
+    out = SamSegmenter("unused.pth", predictor=fake).segment(
+        image, np.array([[8.0, 9.0]]), np.array([[50.0, 9.0]]), region
+    )
+    assert np.array_equal(out, masks[1] & region)
+    point_coords, point_labels, multimask = fake.calls[0]
+    assert point_coords.tolist() == [[8, 9], [50, 9]] and point_labels.tolist() == [1, 0] and multimask
+
+
+# ----------------------------------------------------------------------------- synthetic cabinet
+@pytest.fixture(scope="module")
+def cabinet(tmp_path_factory):
+    from arthoi_bench.datasets.synth_artic import SyntheticSet
+    from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set
+
+    root = tmp_path_factory.mktemp("synth")
+    config = SynthConfig(
+        width=96,
+        height=72,
+        min_frames=20,
+        max_frames=24,
+        n_points=3000,
+        supersample=1,
+        assets=("proc-cabinet",),
+    )
+    generate_set(root, 6, config=config, show_progress=False, workers=1)
+    dataset = SyntheticSet(root, 6)
+    return dataset.get(dataset.ids()[0])
+
+
+def test_render_canonical_matches_frame_zero(cabinet):
+    render = render_canonical(cabinet)
+    observed = cabinet.masks.object[0]
+    assert render.image.shape == (72, 96, 3) and render.image.dtype == np.uint8
+    assert (render.mask & observed).sum() / (render.mask | observed).sum() > 0.95
+    assert (render.depth[render.mask] > 0).all() and (render.depth[~render.mask] == 0).all()
+    # Without a human in the video the render looks like frame 0 where the object is.
+    difference = np.abs(render.image.astype(int) - cabinet.video[0].astype(int))[render.mask & observed]
+    assert np.median(difference) < 25
+    # Roughly the outward-facing part of the surface is visible, the inside is not.
+    assert 0.2 < render.point_visible.mean() < 0.6
+
+
+def test_segment_parts_recovers_the_door(cabinet):
+    result = segment_parts(cabinet.for_method())
+    truth = cabinet.ground_truth.point_part_labels > 0
+    pred = result.point_is_dynamic
+    iou = (truth & pred).sum() / (truth | pred).sum()
+    assert iou >= 0.65, f"dynamic-set IoU {iou:.2f}"  # 0.74 when written (grabcut path)
+    assert result.t_src == 0 and result.t_tgt > 0 and len(result.pos_prompts) and len(result.neg_prompts)
+    render_mask = result.diagnostics["render"].mask
+    for prompts in (result.pos_prompts, result.neg_prompts):
+        assert render_mask[np.rint(prompts[:, 1]).astype(int), np.rint(prompts[:, 0]).astype(int)].all()
+    pairs = result.binding_pairs
+    assert pairs.ndim == 2 and pairs.shape[1] == 2
+    if len(pairs):
+        assert pred[pairs[:, 0]].all() and not pred[pairs[:, 1]].any()
+        points = cabinet.canonical_object.points
+        assert (np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1) <= 0.05).all()
