@@ -99,3 +99,83 @@ def gaussians_from_canonical(
         colors=canonical.point_colors[index].astype(np.float64) / 255.0,
         point_index=index,
     )
+
+
+def fit_appearance(
+    cloud: GaussianCloud,
+    image: np.ndarray,
+    mask: np.ndarray,
+    K: np.ndarray,
+    world2cam: np.ndarray,
+    iterations: int = 60,
+    lr: float = 0.05,
+    silhouette_weight: float = 0.5,
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    backend: str = "auto",
+) -> tuple[GaussianCloud, np.ndarray]:
+    """Fit colours and opacities (only) so the render of the canonical Gaussians matches frame 0.
+
+    The geometry stays fixed: frame 0 *is* the canonical state, so only appearance (colours, which the
+    point colours give without shading, and opacities) is adjusted. Colours and opacities are optimised
+    as logits so they stay in (0, 1). Pixels outside the object mask are compared with the background,
+    and the render's alpha with the mask (silhouette term), so Gaussians do not bleed outside it.
+
+    Args:
+        cloud: initial Gaussians (e.g. :func:`gaussians_from_canonical`).
+        image: (H, W, 3) uint8 frame 0.
+        mask: (H, W) bool object mask of frame 0.
+        K: (3, 3) intrinsics; world2cam: (4, 4) extrinsics.
+        world2cam: (4, 4) world → camera.
+        iterations: Adam steps.
+        lr: Adam learning rate on the logits.
+        silhouette_weight: weight β of the alpha-vs-mask L2 term.
+        background: RGB in [0, 1] the render is composited over (pixels outside the mask are ignored
+            for colour, so its value matters little).
+        backend: rasterizer backend.
+
+    Returns:
+        The fitted cloud and the (iterations,) loss curve.
+    """
+    import torch
+
+    from arthoi_bench.render.gaussians import rasterize
+
+    height, width = mask.shape
+    dtype = torch.float32
+    target = torch.as_tensor(image, dtype=dtype) / 255.0
+    target_mask = torch.as_tensor(mask, dtype=dtype)
+    means = torch.as_tensor(cloud.means, dtype=dtype)
+    quats = torch.as_tensor(cloud.quats, dtype=dtype)
+    scales = torch.as_tensor(cloud.scales, dtype=dtype)
+    eps = 1e-4
+    color_logits = torch.logit(
+        torch.as_tensor(cloud.colors, dtype=dtype).clamp(eps, 1 - eps)
+    ).requires_grad_()
+    opacity_logits = torch.logit(
+        torch.as_tensor(cloud.opacities, dtype=dtype).clamp(eps, 1 - eps)
+    ).requires_grad_()
+    optimiser = torch.optim.Adam([color_logits, opacity_logits], lr=lr)
+    cam = (torch.as_tensor(world2cam, dtype=dtype), torch.as_tensor(K, dtype=dtype))
+    bg = torch.tensor(background, dtype=dtype)
+    losses = np.empty(iterations)
+    for step in range(iterations):
+        optimiser.zero_grad()
+        out = rasterize(
+            means, quats, scales, torch.sigmoid(opacity_logits), torch.sigmoid(color_logits),
+            cam[0], cam[1], width, height, background=bg, backend=backend,  # type: ignore[arg-type]
+        )  # fmt: skip
+        colour_error = ((out.rgb - target) ** 2).sum(-1) * target_mask
+        loss = colour_error.sum() / target_mask.sum().clamp(min=1.0)
+        loss = loss + silhouette_weight * ((out.alpha - target_mask) ** 2).mean()
+        loss.backward()
+        optimiser.step()
+        losses[step] = float(loss.detach())
+    fitted = GaussianCloud(
+        means=cloud.means,
+        quats=cloud.quats,
+        scales=cloud.scales,
+        opacities=torch.sigmoid(opacity_logits).detach().double().numpy(),
+        colors=torch.sigmoid(color_logits).detach().double().numpy(),
+        point_index=cloud.point_index,
+    )
+    return fitted, losses
