@@ -200,6 +200,11 @@ def evaluate_run(
             entry["status"] = chosen[0].status if chosen else "not_applicable"
             entry["reason"] = "; ".join(reasons) or "no samples"
         scores["metrics"][spec.key] = entry
+    # Scoring a subset of metrics keeps the other metrics' scores of the same samples.
+    if run.scores_path.is_file():
+        previous = run.read_scores()
+        if previous.get("run", {}).get("samples") == sample_ids:
+            scores["metrics"] = {**previous.get("metrics", {}), **scores["metrics"]}
     run.write_scores(scores)
     run.log(f"scored {len(sample_ids)} samples with {', '.join(s.key for s in metrics)}")
     return scores

@@ -105,6 +105,9 @@ def test_eval_rescoring_is_cached_and_equal(tmp_path):
     first = run.read_scores()
     assert main(["-q", "eval", str(run.path), "--metrics", "rotation_error"]) == 0
     assert run.read_scores() == first
+    # Scoring another metric later keeps the first one's scores.
+    assert main(["-q", "eval", str(run.path), "--metrics", "axis_error"]) == 0
+    assert set(run.read_scores()["metrics"]) == {"rotation_error@v1", "axis_error@v1"}
 
 
 def test_interrupted_run_resumes_to_the_same_scores(tmp_path):
