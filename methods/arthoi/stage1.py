@@ -1,0 +1,484 @@
+"""ArtHOI Stage I: per-frame SE(3) articulation of the dynamic part (paper §3.3, DESIGN.md §5).
+
+Object Gaussians follow ``μ_i(t) = w_i^d T^d(t) μ_i(0) + w_i^s μ_i(0)`` with hard weights from the
+flow-based segmentation (``is_dynamic``). For each frame ``t = 1 … T−1`` in turn, ``T^d(t)`` (canonical →
+world, canonical = world at frame 0) minimises
+
+    L = L_r^o + λ_a L_a + λ_s L_s + λ_tr L_tr
+
+with Adam, gradient-norm clipping and early stopping; ``T^d(0) = I``.
+
+Parametrisation (our choice; the paper's lr 1e-4 was for its own): each frame optimises a 6-vector
+increment ``ξ = (ω, v)`` — ω an axis-angle rotation in radians, v a translation in metres — applied on
+the left of the warm start ``W`` *about the dynamic part's centroid c in W* (detached):
+``T = Tr(c) · [R(ω) | v] · Tr(−c) · W``. Rotating about the part's own centroid rather than the world
+origin decouples rotation from translation (a rotation about a far-away origin would also translate the
+part by metres), so one learning rate per block fits any scene. Defaults: lr_rotation = 1e-2 rad and
+lr_translation = 1e-3 m (Adam's step is about lr per iteration).
+
+Losses (all differentiable in ξ):
+
+- ``L_r^o`` (paper Eq. "reconstruction"): mean over the rendered crop of ``M(t)·‖R(G(t)) − I(t)‖²``
+  (RGB in [0, 1], rendered over black; only pixels inside the observed object mask, so the background
+  and occluders do not pull) plus ``β · mean (S(α) − M(t))²``. The paper's silhouette is "alpha
+  thresholding", which has no gradient; ``S(α) = sigmoid((α − ½)/τ)`` is its smooth version. Raw alpha
+  would be biased: a binary mask against soft edges (and α < 1 inside) is not minimised at the true
+  pose. On the test scene (photometric only, 30° over 6 frames) raw alpha with β = 1 ended 8° off,
+  β = 0.1 with τ = 0.03 (the defaults) 0.7° off, β = 0 (RGB alone) 0.04° off: the silhouette stays as
+  the paper's term for real videos, where the object's colours are less distinctive, with a small β.
+- ``L_a`` (paper Eq. L_a): sum over binding pairs (dynamic d, static s) of
+  ``(‖μ_d(t) − μ_s‖ − ‖μ_d(0) − μ_s‖)²``, metres², exactly as the paper writes it.
+- ``L_s``: the paper only says it "penalizes abrupt changes in T^d(t)". We use a constant-velocity
+  (second-difference) penalty on relative poses, ``‖Δ_t − Δ_{t−1}‖_F²`` with ``Δ_t = T_t T_{t−1}⁻¹`` as 4×4
+  matrices, translations divided by ``smooth_length_m`` so the rotation block (radians-like, ‖R_a − R_b‖_F²
+  ≈ 2θ²) and the translation block are commensurate. Frobenius rather than a matrix log: no arccos whose
+  gradient blows up at the identity. At ``t = 1`` there is no velocity to compare with (``T_{t−2}``
+  is missing) and ``L_s`` is skipped: penalising ``Δ_1 − I`` instead would pull the first frame, and
+  through the warm starts every later one, back towards the rest pose.
+- ``L_tr`` (paper Eq. L_tr): mean over usable tracks of ``‖p̂ − p‖² / track_norm_px²`` where
+  ``p̂ = Σ_k w_k π(T μ_k(0))`` is the weighted projection of the Gaussians a track is bound to (one
+  Gaussian, or K with weights as in the paper's soft influence) in full-resolution pixels. Only tracks
+  bound to dynamic Gaussians count (static ones carry no motion).
+
+Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
+this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
+optionally rendered at ``resolution_scale``; targets are area-resampled to the same grid.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+if TYPE_CHECKING:
+    from torch import Tensor
+
+    from arthoi_bench.api import Camera, Sample
+    from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
+
+
+# ------------------------------------------------------------------------------------------ config
+@dataclass(frozen=True)
+class Stage1Config:
+    """Settings of Stage I (loss weights: the paper's §4 values)."""
+
+    iterations: int = field(default=200, metadata={"help": "most Adam iterations per frame"})
+    lr_rotation: float = field(
+        default=1e-2, metadata={"help": "Adam lr of the axis-angle increment ω, radians per step"}
+    )
+    lr_translation: float = field(
+        default=1e-3, metadata={"help": "Adam lr of the translation increment v, metres per step"}
+    )
+    beta_silhouette: float = field(default=0.1, metadata={"help": "weight β of the silhouette L2 in L_r^o"})
+    silhouette_temperature: float = field(
+        default=0.03, metadata={"help": "τ of the soft alpha threshold sigmoid((α − ½)/τ)"}
+    )
+    lambda_tr: float = field(default=2.0, metadata={"help": "weight λ_tr of the tracking loss"})
+    lambda_a: float = field(default=0.05, metadata={"help": "weight λ_a of the binding-pair loss"})
+    lambda_s: float = field(default=1.0, metadata={"help": "weight λ_s of the smoothness loss"})
+    track_norm_px: float = field(
+        default=1.0, metadata={"help": "L_tr divides squared pixel errors by this squared, pixels"}
+    )
+    smooth_length_m: float = field(
+        default=0.1, metadata={"help": "L_s divides translation differences by this, metres"}
+    )
+    early_stop_rel: float = field(
+        default=1e-4, metadata={"help": "stop when the best loss improved less than this, relatively"}
+    )
+    patience: int = field(
+        default=15, metadata={"help": "iterations without such improvement before stopping"}
+    )
+    grad_clip: float = field(default=1.0, metadata={"help": "gradient-norm clip of the increment"})
+    resolution_scale: float = field(
+        default=1.0, metadata={"help": "render at this fraction of the video size"}
+    )
+    crop: bool = field(default=True, metadata={"help": "render only the object's box plus a margin"})
+    crop_margin_px: int = field(default=8, metadata={"help": "margin around the object's box, video pixels"})
+    backend: str = field(default="auto", metadata={"help": "rasterizer backend: auto, torch, numba, gsplat"})
+    use_La: bool = field(default=True, metadata={"help": "use the binding-pair loss L_a"})
+    use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
+    use_Ltr: bool = field(default=True, metadata={"help": "use the tracking loss L_tr"})
+
+
+@dataclass(frozen=True)
+class CloudTensors:
+    """Canonical Gaussians as float32 torch tensors (what :func:`optimise_frame` renders).
+
+    Attributes:
+        means: (N, 3) canonical (= world at frame 0), metres.
+        quats: (N, 4) wxyz.
+        scales: (N, 3) standard deviations, metres.
+        opacities: (N,) in [0, 1].
+        colors: (N, 3) RGB in [0, 1].
+    """
+
+    means: Tensor
+    quats: Tensor
+    scales: Tensor
+    opacities: Tensor
+    colors: Tensor
+
+    @classmethod
+    def from_cloud(cls, cloud: GaussianCloud, dtype: torch.dtype = torch.float32) -> CloudTensors:
+        """Convert a numpy :class:`GaussianCloud`."""
+
+        def conv(array: np.ndarray) -> Tensor:
+            return torch.as_tensor(np.asarray(array), dtype=dtype)
+
+        return cls(
+            conv(cloud.means),
+            conv(cloud.quats),
+            conv(cloud.scales),
+            conv(cloud.opacities),
+            conv(cloud.colors),
+        )
+
+
+@dataclass(frozen=True)
+class Stage1Result:
+    """Output of :func:`run_stage1`.
+
+    Attributes:
+        part_transforms: (T, 4, 4) float64 canonical → world transform of the dynamic part per frame.
+        loss_curves: (T, iterations) total loss per iteration, NaN after early stopping (row 0 all NaN).
+        timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run.
+    """
+
+    part_transforms: np.ndarray
+    loss_curves: np.ndarray
+    timings: dict[str, Any]
+
+
+# ------------------------------------------------------------------------------------------ poses
+def _skew(vector: Tensor) -> Tensor:
+    """(3, 3) cross-product matrix of a (3,) vector."""
+    x, y, z = vector.unbind(-1)
+    zero = torch.zeros_like(x)
+    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero]).reshape(3, 3)
+
+
+def pose_from_increment(omega: Tensor, v: Tensor) -> Tensor:
+    """Rigid transform ``[R(ω) | v]`` with Rodrigues' formula, differentiable everywhere (also at ω = 0).
+
+    Args:
+        omega: (3,) axis-angle rotation, radians (right-hand rule about ``ω/‖ω‖``).
+        v: (3,) translation, metres.
+
+    Returns:
+        (4, 4) transform in ``omega``'s dtype.
+    """
+    theta_sq = (omega * omega).sum()
+    small = theta_sq < 1e-8
+    # The unused branch must stay finite for the gradient of torch.where to be finite: feed it θ² = 1.
+    theta = torch.sqrt(torch.where(small, torch.ones_like(theta_sq), theta_sq))
+    sin_term = torch.where(small, 1 - theta_sq / 6, torch.sin(theta) / theta)
+    cos_term = torch.where(small, 0.5 - theta_sq / 24, (1 - torch.cos(theta)) / theta**2)
+    skew = _skew(omega)
+    rot = torch.eye(3, dtype=omega.dtype) + sin_term * skew + cos_term * (skew @ skew)
+    top = torch.cat([rot, v.to(omega.dtype)[:, None]], dim=1)
+    bottom = torch.tensor([[0.0, 0.0, 0.0, 1.0]], dtype=omega.dtype)
+    return torch.cat([top, bottom], dim=0)
+
+
+def _translation(offset: Tensor) -> Tensor:
+    """(4, 4) pure translation by a (3,) offset."""
+    out = torch.eye(4, dtype=offset.dtype)
+    out[:3, 3] = offset
+    return out
+
+
+def _invert(transform: Tensor) -> Tensor:
+    """Inverse of a (4, 4) rigid transform."""
+    rot_t = transform[:3, :3].T
+    top = torch.cat([rot_t, -(rot_t @ transform[:3, 3])[:, None]], dim=1)
+    return torch.cat([top, transform[3:]], dim=0)
+
+
+def warm_start(t_prev: Tensor, t_prev2: Tensor | None) -> Tensor:
+    """Linear extrapolation ``T_{t−1} (T_{t−2}⁻¹ T_{t−1})`` of the last two poses, or ``T_{t−1}`` alone.
+
+    Args:
+        t_prev: (4, 4) pose at t−1.
+        t_prev2: (4, 4) pose at t−2, or None.
+
+    Returns:
+        (4, 4) initial pose at t.
+    """
+    if t_prev2 is None:
+        return t_prev.clone()
+    # Constant velocity: the last step Δ = T_{t−1} T_{t−2}⁻¹ (world frame) applied once more; by
+    # associativity this is also T_{t−1} (T_{t−2}⁻¹ T_{t−1}), the step in the part's frame.
+    return t_prev @ _invert(t_prev2) @ t_prev
+
+
+# ------------------------------------------------------------------------------------------ cameras
+def _project(points: Tensor, world2cam: Tensor, K: Tensor) -> Tensor:
+    """(N, 2) pixel coordinates of (N, 3) world points (OpenCV pinhole, no clipping)."""
+    cam = points @ world2cam[:3, :3].T + world2cam[:3, 3]
+    z = cam[:, 2].clamp(min=1e-6)
+    return torch.stack([K[0, 0] * cam[:, 0] / z + K[0, 2], K[1, 1] * cam[:, 1] / z + K[1, 2]], dim=-1)
+
+
+def _crop_box(
+    mask: np.ndarray, uv: np.ndarray, margin: int, width: int, height: int
+) -> tuple[int, int, int, int]:
+    """Pixel box ``(x0, y0, x1, y1)`` (exclusive end) covering the mask and projected points + margin."""
+    ys, xs = np.nonzero(mask)
+    uv = uv[np.isfinite(uv).all(axis=1)]
+    cols = np.concatenate([xs.astype(np.float64), uv[:, 0]])
+    rows = np.concatenate([ys.astype(np.float64), uv[:, 1]])
+    if len(cols) == 0:
+        return 0, 0, width, height
+    x0 = int(np.clip(np.floor(cols.min()) - margin, 0, width - 1))
+    y0 = int(np.clip(np.floor(rows.min()) - margin, 0, height - 1))
+    x1 = int(np.clip(np.ceil(cols.max()) + margin + 1, x0 + 1, width))
+    y1 = int(np.clip(np.ceil(rows.max()) + margin + 1, y0 + 1, height))
+    return x0, y0, x1, y1
+
+
+def _render_grid(
+    camera: Camera, target_rgb: np.ndarray, target_mask: np.ndarray, uv_hint: np.ndarray, config: Stage1Config
+) -> tuple[Tensor, int, int, Tensor, Tensor]:
+    """Intrinsics, size and resampled targets of the (cropped, scaled) image that the losses use.
+
+    Returns:
+        K (3, 3) float64, width, height, target RGB (h, w, 3) float32 in [0, 1] already multiplied by the
+        mask, target mask (h, w) float32 in [0, 1].
+    """
+    K = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64).clone()
+    frame = np.asarray(target_rgb)
+    rgb = torch.as_tensor(frame, dtype=torch.float32)
+    if frame.dtype == np.uint8:
+        rgb = rgb / 255.0
+    mask = torch.as_tensor(np.asarray(target_mask), dtype=torch.float32)
+    width, height = int(camera.width), int(camera.height)
+    if config.crop:
+        x0, y0, x1, y1 = _crop_box(
+            np.asarray(target_mask, dtype=bool), uv_hint, config.crop_margin_px, width, height
+        )
+        # Cropping is a shift of the principal point; pixel centres stay at integers.
+        K[0, 2] -= x0
+        K[1, 2] -= y0
+        rgb, mask = rgb[y0:y1, x0:x1], mask[y0:y1, x0:x1]
+        width, height = x1 - x0, y1 - y0
+    rgb = rgb * mask[..., None]
+    if config.resolution_scale != 1.0:
+        new_w = max(1, round(width * config.resolution_scale))
+        new_h = max(1, round(height * config.resolution_scale))
+        sx, sy = new_w / width, new_h / height
+        # With pixel centres at integers, pixel i covers [i − ½, i + ½): x' = (x + ½)·s − ½.
+        K[0, 0] *= sx
+        K[1, 1] *= sy
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+        stacked = torch.cat([rgb, mask[..., None]], dim=-1).permute(2, 0, 1)[None]
+        resized = torch.nn.functional.interpolate(stacked, size=(new_h, new_w), mode="area")[0].permute(
+            1, 2, 0
+        )
+        rgb, mask = resized[..., :3].contiguous(), resized[..., 3].contiguous()
+        width, height = new_w, new_h
+    return K, width, height, rgb, mask
+
+
+# ------------------------------------------------------------------------------------------ one frame
+def optimise_frame(
+    t: int,
+    cloud: CloudTensors,
+    is_dynamic: Tensor,
+    target_rgb: np.ndarray,
+    target_mask: np.ndarray,
+    tracks_t: np.ndarray | None,
+    track_gaussians: np.ndarray | None,
+    binding_pairs: np.ndarray | None,
+    t_prev: Tensor,
+    t_prev2: Tensor | None,
+    camera: Camera,
+    config: Stage1Config,
+    track_weights: np.ndarray | None = None,
+) -> tuple[Tensor, list[float]]:
+    """Optimise the dynamic part's pose ``T^d(t)`` for one frame.
+
+    Args:
+        t: frame index (for messages only).
+        cloud: canonical Gaussians.
+        is_dynamic: (N,) bool, Gaussians of the moving part (hard articulation weights).
+        target_rgb: (H, W, 3) uint8 (or float in [0, 1]) video frame t.
+        target_mask: (H, W) bool object mask at t.
+        tracks_t: (M, 2) tracked pixel positions at t (full video resolution), NaN where lost; or None.
+        track_gaussians: (M,) or (M, K) int indices of the Gaussians each track is bound to (−1: none).
+        binding_pairs: (E, 2) int (dynamic, static) Gaussian indices, or None.
+        t_prev: (4, 4) float64 ``T^d(t−1)``.
+        t_prev2: (4, 4) float64 ``T^d(t−2)``, or None at t = 1.
+        camera: the fixed camera (``K``, ``world2cam``, ``width``, ``height``).
+        config: settings.
+        track_weights: (M, K) weights of ``track_gaussians`` (rows are normalised); None is uniform.
+
+    Returns:
+        ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
+    """
+    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+
+    del t
+    dtype = cloud.means.dtype
+    dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    start = warm_start(t_prev, t_prev2)
+    prev_delta = None if t_prev2 is None else t_prev @ _invert(t_prev2)
+    inv_prev = _invert(t_prev)
+
+    moved_start = cloud.means.to(torch.float64).clone()
+    moved_start[dyn] = moved_start[dyn] @ start[:3, :3].T + start[:3, 3]
+    centroid = moved_start[dyn].mean(dim=0) if bool(dyn.any()) else moved_start.mean(dim=0)
+    uv_hint = _project(moved_start, world2cam, k_full).numpy()
+    K, width, height, rgb_target, mask_target = _render_grid(camera, target_rgb, target_mask, uv_hint, config)
+
+    # Tracks: keep the finite ones bound to at least one dynamic Gaussian.
+    track_ok = None
+    if config.use_Ltr and tracks_t is not None and track_gaussians is not None and len(tracks_t) > 0:
+        idx = np.asarray(track_gaussians, dtype=np.int64)
+        idx = idx[:, None] if idx.ndim == 1 else idx
+        weights = np.ones(idx.shape) if track_weights is None else np.asarray(track_weights, dtype=np.float64)
+        dyn_np = dyn.numpy()
+        bound = (idx >= 0) & dyn_np[np.clip(idx, 0, None)]
+        weights = np.where(bound, weights, 0.0)
+        total = weights.sum(axis=1)
+        keep = np.isfinite(np.asarray(tracks_t)).all(axis=1) & (total > 0)
+        if keep.any():
+            track_ok = (
+                torch.as_tensor(np.clip(idx[keep], 0, None)),
+                torch.as_tensor(weights[keep] / total[keep, None]),
+                torch.as_tensor(np.asarray(tracks_t, dtype=np.float64)[keep]),
+            )
+    pairs_ok = None
+    if config.use_La and binding_pairs is not None and len(binding_pairs) > 0:
+        pairs = torch.as_tensor(np.asarray(binding_pairs, dtype=np.int64))
+        means64 = cloud.means.to(torch.float64)
+        rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
+        pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
+
+    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    optimiser = torch.optim.Adam(
+        [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
+    )
+    to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
+
+    def current_pose() -> Tensor:
+        return to_centroid @ pose_from_increment(omega, v) @ from_centroid @ start
+
+    history: list[float] = []
+    best_loss, best_pose = math.inf, start.clone()
+    ref_loss, last_improved = math.inf, 0
+    for iteration in range(config.iterations):
+        optimiser.zero_grad()
+        pose = current_pose()
+        means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), dyn)
+        out = rasterize(
+            means,
+            quats,
+            cloud.scales,
+            cloud.opacities,
+            cloud.colors,
+            world2cam,
+            K,
+            width,
+            height,
+            backend=config.backend,
+        )  # type: ignore[arg-type]
+        # RGB only inside the observed mask (background and occluders say nothing about the object's
+        # colour); the silhouette term covers the object's extent. Both are means over the crop.
+        silhouette = torch.sigmoid((out.alpha - 0.5) / config.silhouette_temperature)
+        loss = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).mean() + config.beta_silhouette * (
+            (silhouette - mask_target) ** 2
+        ).mean()
+        if pairs_ok is not None:
+            pairs, dyn_rest, static_rest, rest = pairs_ok
+            moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
+            loss = loss + config.lambda_a * (((moved - static_rest).norm(dim=-1) - rest) ** 2).sum()
+        if config.use_Ls and t_prev2 is not None:
+            delta = pose @ inv_prev
+            diff = delta - prev_delta
+            smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
+            loss = loss + config.lambda_s * smooth
+        if track_ok is not None:
+            idx, weights, targets = track_ok
+            canon = cloud.means.to(torch.float64)[idx.reshape(-1)]
+            uv = _project(canon @ pose[:3, :3].T + pose[:3, 3], world2cam, k_full).reshape(*idx.shape, 2)
+            predicted = (weights[..., None] * uv).sum(dim=1)
+            track_loss = (((predicted - targets) / config.track_norm_px) ** 2).sum(dim=-1).mean()
+            loss = loss + config.lambda_tr * track_loss
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
+        value = float(loss.detach())
+        history.append(value)
+        if value < best_loss:
+            best_loss, best_pose = value, pose.detach().clone()
+        # Early stopping: the best loss must improve by early_stop_rel (relative) within `patience` steps.
+        if value < ref_loss * (1 - config.early_stop_rel):
+            ref_loss, last_improved = value, iteration
+        elif iteration - last_improved >= config.patience:
+            break
+        optimiser.step()
+    return best_pose, history
+
+
+# ------------------------------------------------------------------------------------------ all frames
+def run_stage1(
+    sample: Sample,
+    cloud: GaussianCloud | CloudTensors,
+    is_dynamic: np.ndarray,
+    tracks: np.ndarray | None,
+    track_gaussians: np.ndarray | None,
+    binding_pairs: np.ndarray | None,
+    config: Stage1Config | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+    track_weights: np.ndarray | None = None,
+) -> Stage1Result:
+    """Stage I over a whole video: ``T^d(0) = I``, then frames 1 … T−1 in order, each warm-started.
+
+    Args:
+        sample: reads ``video`` (T, H, W, 3) uint8, ``masks.object`` (T, H, W) and ``camera``.
+        cloud: canonical object Gaussians (canonical = world at frame 0).
+        is_dynamic: (N,) bool part assignment of the Gaussians.
+        tracks: (T, M, 2) pixel positions of M tracked points in every frame (full resolution), NaN where
+            lost; or None (no L_tr).
+        track_gaussians: (M,) or (M, K) Gaussian indices each track follows (−1: none).
+        binding_pairs: (E, 2) (dynamic, static) Gaussian indices, or None.
+        config: settings (default :class:`Stage1Config`).
+        progress: called as ``progress(t, T, seconds_of_frame_t)`` after each frame.
+        track_weights: (M, K) weights for ``track_gaussians``; None is uniform.
+
+    Returns:
+        Per-frame transforms, loss curves and timings.
+    """
+    config = config or Stage1Config()
+    tensors = cloud if isinstance(cloud, CloudTensors) else CloudTensors.from_cloud(cloud)
+    dyn = torch.as_tensor(np.asarray(is_dynamic, dtype=bool))
+    n_frames = int(sample.video.shape[0])
+    poses = [torch.eye(4, dtype=torch.float64)]
+    curves = np.full((n_frames, config.iterations), np.nan)
+    per_frame = np.zeros(n_frames)
+    iterations = np.zeros(n_frames, dtype=np.int64)
+    begin = time.perf_counter()
+    for t in range(1, n_frames):
+        tic = time.perf_counter()
+        pose, history = optimise_frame(
+            t, tensors, dyn, sample.video[t], sample.masks.object[t],
+            None if tracks is None else tracks[t], track_gaussians, binding_pairs,
+            poses[-1], poses[-2] if len(poses) >= 2 else None, sample.camera, config, track_weights,
+        )  # fmt: skip
+        poses.append(pose)
+        curves[t, : len(history)] = history
+        iterations[t] = len(history)
+        per_frame[t] = time.perf_counter() - tic
+        if progress is not None:
+            progress(t, n_frames, float(per_frame[t]))
+    timings = {"total_s": time.perf_counter() - begin, "per_frame_s": per_frame, "iterations": iterations}
+    return Stage1Result(torch.stack(poses).numpy(), curves, timings)

@@ -1,0 +1,200 @@
+"""Stage I (methods/arthoi/stage1.py): Rodrigues increment and recovery of a known door rotation."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from arthoi_bench.api import Camera
+from arthoi_bench.geometry.rotations import axis_angle_to_matrix, geodesic_angle, revolute_transform
+from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
+from arthoi_bench.methods.arthoi.stage1 import Stage1Config, pose_from_increment, run_stage1, warm_start
+from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+from arthoi_bench.render.raycast import look_at
+
+HINGE_AXIS = np.array([0.0, 1.0, 0.0])  # vertical (OpenCV y is down)
+HINGE_PIVOT = np.array([0.0, 0.0, 2.0])  # metres, on the door's left edge
+WIDTH, HEIGHT = 64, 48
+
+
+@pytest.mark.parametrize("omega", [[0.3, -0.2, 0.5], [1e-5, 2e-5, -1e-5], [0.0, 0.0, 0.0], [2.5, 0.1, -0.4]])
+def test_pose_from_increment_matches_rodrigues(omega: list[float]) -> None:
+    omega_t = torch.tensor(omega, dtype=torch.float64)
+    pose = pose_from_increment(omega_t, torch.tensor([0.1, -0.2, 0.3], dtype=torch.float64)).numpy()
+    angle = float(np.linalg.norm(omega))
+    axis = np.asarray(omega) / angle if angle > 0 else np.array([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(pose[:3, :3], axis_angle_to_matrix(axis, angle), atol=1e-12)
+    np.testing.assert_allclose(pose[:3, 3], [0.1, -0.2, 0.3])
+    np.testing.assert_allclose(pose[3], [0.0, 0.0, 0.0, 1.0])
+
+
+def test_pose_from_increment_gradcheck() -> None:
+    for omega in ([0.3, -0.2, 0.5], [1e-6, -2e-6, 1e-6], [0.0, 0.0, 0.0]):
+        omega_t = torch.tensor(omega, dtype=torch.float64, requires_grad=True)
+        v = torch.tensor([0.1, 0.0, -0.3], dtype=torch.float64, requires_grad=True)
+        assert torch.autograd.gradcheck(pose_from_increment, (omega_t, v), eps=1e-6, atol=1e-6)
+
+
+def test_warm_start_extrapolates_constant_motion() -> None:
+    step = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(5.0))
+    t1, t2 = torch.as_tensor(step), torch.as_tensor(step @ step)
+    np.testing.assert_allclose(warm_start(t2, t1).numpy(), step @ step @ step, atol=1e-12)
+    np.testing.assert_allclose(warm_start(t1, None).numpy(), step)
+
+
+# ------------------------------------------------------------------------------------------ door scene
+def _slab(x0: float, x1: float, spacing: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Grid of points on the plane z = 2 m, x ∈ [x0, x1], y ∈ [−0.3, 0.3], with blocky random colours."""
+    xs = np.arange(x0 + spacing / 2, x1, spacing)
+    ys = np.arange(-0.3 + spacing / 2, 0.3, spacing)
+    gx, gy = np.meshgrid(xs, ys)
+    points = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 2.0)])
+    # Colours constant over 4×4 Gaussian blocks (~3 px): texture a photometric loss can lock onto.
+    block = np.floor((gx.ravel() - x0) / (4 * spacing)) * 97 + np.floor((gy.ravel() + 0.3) / (4 * spacing))
+    palette = rng.uniform(0.05, 0.95, size=(int(block.max()) + 1, 3))
+    return points, palette[block.astype(int)]
+
+
+def _door_scene(n_frames: int = 7, total_deg: float = 30.0):  # noqa: ANN202 - test helper
+    rng = np.random.default_rng(3)
+    spacing = 0.025
+    static_pts, static_col = _slab(-0.5, 0.0, spacing, rng)
+    door_pts, door_col = _slab(0.0, 0.5, spacing, rng)
+    means = np.concatenate([static_pts, door_pts])
+    n = len(means)
+    cloud = GaussianCloud(
+        means=means,
+        quats=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        scales=np.tile([0.6 * spacing, 0.6 * spacing, 0.002], (n, 1)),
+        opacities=np.full(n, 0.95),
+        colors=np.concatenate([static_col, door_col]),
+        point_index=np.arange(n),
+    )
+    is_dynamic = np.arange(n) >= len(static_pts)
+    fx = 60.0
+    K = np.array([[fx, 0.0, (WIDTH - 1) / 2], [0.0, fx, (HEIGHT - 1) / 2], [0.0, 0.0, 1.0]])
+    # An oblique view: seen head-on, a door turning about a vertical hinge moves mostly along the
+    # viewing rays (30° shifts its edge by < 1 px), which no monocular method can measure.
+    world2cam = look_at(eye=(-1.0, -0.4, 0.6), target=(0.0, 0.0, 2.0), up=(0.0, -1.0, 0.0))
+    camera = Camera(K=K, world2cam=world2cam, width=WIDTH, height=HEIGHT)
+    angles = np.radians(np.linspace(0.0, total_deg, n_frames))
+    gt = np.stack([revolute_transform(HINGE_AXIS, HINGE_PIVOT, a) for a in angles])
+
+    tensors = {
+        k: torch.as_tensor(getattr(cloud, k), dtype=torch.float32)
+        for k in ("means", "quats", "scales", "opacities", "colors")
+    }
+    dyn = torch.as_tensor(is_dynamic)
+    video, masks = [], []
+    for pose in gt:
+        m, q = transform_gaussians(
+            tensors["means"], tensors["quats"], torch.as_tensor(pose, dtype=torch.float32), dyn
+        )
+        out = rasterize(
+            m,
+            q,
+            tensors["scales"],
+            tensors["opacities"],
+            tensors["colors"],
+            torch.as_tensor(world2cam),
+            torch.as_tensor(K),
+            WIDTH,
+            HEIGHT,
+            backend="auto",
+        )
+        video.append(np.clip(out.rgb.numpy() * 255 + 0.5, 0, 255).astype(np.uint8))
+        masks.append(out.alpha.numpy() > 0.5)
+    # Tracks: exact projections of every 7th door Gaussian.
+    track_gaussians = np.flatnonzero(is_dynamic)[::7]
+    tracks = []
+    for pose in gt:
+        world = means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
+        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
+        tracks.append(
+            np.column_stack([fx * cam[:, 0] / cam[:, 2] + K[0, 2], fx * cam[:, 1] / cam[:, 2] + K[1, 2]])
+        )
+    # Binding pairs: door Gaussians next to the hinge with their static neighbours across it.
+    hinge_door = np.flatnonzero(is_dynamic & (np.abs(means[:, 0]) < spacing))
+    hinge_static = np.flatnonzero(~is_dynamic & (np.abs(means[:, 0]) < spacing))
+    nearest = np.linalg.norm(means[hinge_door, None] - means[None, hinge_static], axis=-1).argmin(axis=1)
+    pairs = np.column_stack([hinge_door, hinge_static[nearest]])
+    sample = SimpleNamespace(
+        video=np.stack(video), masks=SimpleNamespace(object=np.stack(masks)), camera=camera
+    )
+    return sample, cloud, is_dynamic, np.stack(tracks), track_gaussians, pairs, gt
+
+
+def _errors_deg(transforms: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    return np.degrees(geodesic_angle(transforms[:, :3, :3], gt[:, :3, :3]))
+
+
+@pytest.fixture(scope="module")
+def door_scene():  # noqa: ANN201 - fixture
+    return _door_scene()
+
+
+def test_stage1_recovers_door_rotation(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    result = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, pairs, Stage1Config())
+    errors = _errors_deg(result.part_transforms, gt)
+    assert errors.max() < 2.0, errors
+    np.testing.assert_allclose(result.part_transforms[0], np.eye(4))
+    assert result.loss_curves.shape == (len(gt), 200)
+    assert np.isnan(result.loss_curves[0]).all()
+    assert result.timings["per_frame_s"].shape == (len(gt),)
+    # The door's free edge lands where it should (translation right too), within 1 cm.
+    corner = np.array([0.5, 0.3, 2.0, 1.0])
+    np.testing.assert_allclose(result.part_transforms @ corner, gt @ corner, atol=0.01)
+
+
+def test_stage1_photometric_only_converges(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    config = Stage1Config(use_Ltr=False, lambda_tr=0.0)
+    result = run_stage1(sample, cloud, is_dynamic, None, None, pairs, config)
+    errors = _errors_deg(result.part_transforms, gt)
+    assert errors.max() < 2.0, errors
+    for t in range(1, len(gt)):
+        curve = result.loss_curves[t][np.isfinite(result.loss_curves[t])]
+        assert curve.min() <= curve[0]
+    # Frame 1 starts from the identity, 5° away: its loss must drop clearly.
+    first = result.loss_curves[1][np.isfinite(result.loss_curves[1])]
+    assert first.min() < 0.5 * first[0]
+
+
+def test_stage1_crop_and_scale_options(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    config = Stage1Config(crop=False, resolution_scale=0.75, iterations=120)
+    result = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, pairs, config)
+    assert _errors_deg(result.part_transforms, gt).max() < 2.0
+
+
+def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import _render_grid
+
+    sample, cloud, *_ = door_scene
+    camera = sample.camera
+    args = [
+        torch.as_tensor(getattr(cloud, k), dtype=torch.float32)
+        for k in ("means", "quats", "scales", "opacities", "colors")
+    ]
+    w2c = torch.as_tensor(camera.world2cam)
+    full = rasterize(*args, w2c, torch.as_tensor(camera.K), WIDTH, HEIGHT).rgb
+    mask = sample.masks.object[0]
+    K, width, height, target, target_mask = _render_grid(
+        camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop_margin_px=2)
+    )
+    ys, xs = np.nonzero(mask)
+    x0, y0 = xs.min() - 2, ys.min() - 2
+    assert (width, height) == (xs.max() + 3 - x0, ys.max() + 3 - y0)
+    cropped = rasterize(*args, w2c, K, width, height).rgb
+    np.testing.assert_allclose(cropped.numpy(), full[y0 : y0 + height, x0 : x0 + width].numpy(), atol=1e-5)
+    np.testing.assert_array_equal(target_mask.numpy(), mask[y0 : y0 + height, x0 : x0 + width])
+    # Half resolution: the principal point maps pixel centres, (c + ½)/2 − ½.
+    K_half, w_half, h_half, _, _ = _render_grid(
+        camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop=False, resolution_scale=0.5)
+    )
+    assert (w_half, h_half) == (WIDTH // 2, HEIGHT // 2)
+    np.testing.assert_allclose(K_half[0, 2].item(), (camera.K[0, 2] + 0.5) / 2 - 0.5)
