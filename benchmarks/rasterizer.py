@@ -63,7 +63,7 @@ def main() -> None:
         ref_warm, ref = timed(params, K, width, height, "torch", max(1, args.repeat // 2))
         numba.set_num_threads(all_threads)
         jit, fast = timed(params, K, width, height, "numba", args.repeat)
-        # One core: numba and torch (which runs the projection) both single-threaded.
+        # One core: numba and torch (which runs the loss and autograd glue) both single-threaded.
         torch_threads = torch.get_num_threads()
         numba.set_num_threads(1)
         torch.set_num_threads(1)

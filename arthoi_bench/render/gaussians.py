@@ -5,7 +5,7 @@ camera (``docs/conventions.md``: x right, y down, z forward, ``world2cam`` extri
 integer coordinates, so a Gaussian whose mean projects to ``(u, v)`` peaks at pixel column ``u``, row
 ``v``). The maths follows 3D Gaussian Splatting (Kerbl et al. 2023) and gsplat:
 
-1. *Projection* (torch, differentiable, shared by the CPU backends): quaternion + scale → 3D covariance
+1. *Projection* (torch here; the numba backend has its own kernels): quaternion + scale → 3D covariance
    ``Σ = R S Sᵀ Rᵀ``; EWA splatting ``Σ' = J W Σ Wᵀ Jᵀ`` with the 3DGS clamp of the Jacobian's view
    direction to 1.3× the field of view, plus a 0.3 px² dilation; conic = ``Σ'⁻¹``.
 2. *Compositing*: front to back in camera depth order, ``α = min(0.99, o · exp(-½ dᵀ Σ'⁻¹ d))``,
@@ -433,6 +433,16 @@ def rasterize(
         acc_rgb, acc_z, alpha = _rasterize_gsplat(means, quats, scales, opacities, colors, world2cam, K,
                                                   width, height, tile_size, near)
         final_t = 1 - alpha
+    elif chosen == "numba" and not any(t is not None and t.requires_grad for t in (world2cam, K, background)):
+        if not _numba_available():
+            raise RuntimeError("backend='numba' needs the numba package (pip install 'numba>=0.60')")
+        from arthoi_bench.render._gs_numba import rasterize_numba
+
+        # Projection, binning, compositing, background and depth normalisation, forward and backward, all in
+        # numba kernels (the camera and background are constants here; otherwise see below).
+        rgb, alpha, depth = rasterize_numba(means, quats, scales, opacities, colors, world2cam, K, width,
+                                            height, background, tile_size, near)
+        return RasterOutput(rgb=rgb, alpha=alpha, depth=depth)
     else:
         projected = project_gaussians(means, quats, scales, opacities, world2cam, K, width, height, near)
         # Camera z rides along as a fourth channel, so depth needs no extra pass and gets its gradient.
