@@ -245,16 +245,11 @@ def _run_dummy_hoi(sample: Sample, config: DummyConfig, ctx: Any) -> HOIResult:
     return dataclasses.replace(result, human_motion=human)
 
 
-DUMMY_HOI_METHOD = MethodSpec(
+DUMMY_HOI_METHOD = dataclasses.replace(
+    DUMMY_METHOD,
     name="dummy-hoi",
     description="Test method: the dummy door plus the pose prior's human, unchanged",
-    config_cls=DummyConfig,
     run=_run_dummy_hoi,
-    ablations={
-        "default": Ablation("half the schedule"),
-        "exact": Ablation("the exact schedule", {"angle_scale": 1.0}),
-    },
-    kind="baseline",
 )
 
 DUMMY_DEPTH_METHOD = dataclasses.replace(
