@@ -572,7 +572,7 @@ class SegmentationResult:
     diagnostics: dict[str, Any] = field(default_factory=dict)
 
 
-def _map_to_gaussians(
+def map_tracks_to_gaussians(
     uv_points: np.ndarray, uv_gaussians: np.ndarray, candidates: np.ndarray, max_px: float
 ) -> np.ndarray:
     """(N,) index of the nearest candidate Gaussian within ``max_px`` of each 2D point, −1 for none."""
@@ -664,7 +664,7 @@ def segment_parts(
     refined = refine_connectivity(means, is_dynamic, k=config.refine_k)
 
     uv_means, _ = project_points(means, camera.K, camera.world2cam)
-    point_to_gaussian = _map_to_gaussians(
+    point_to_gaussian = map_tracks_to_gaussians(
         np.where(known0[:, None], points0, np.nan), uv_means, np.flatnonzero(render.point_visible),
         config.match_px,
     )  # fmt: skip

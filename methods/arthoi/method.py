@@ -1,0 +1,356 @@
+"""The ``arthoi`` method plugin: flow-based part segmentation + Stage I articulation (paper §3.2–3.3).
+
+Pipeline of :func:`run` for one sample (inputs only):
+
+1. canonical object Gaussians (:func:`gaussians_from_canonical`, at most ``max_gaussians``), optionally
+   an appearance fit (colours and opacities) to frame 0;
+2. :func:`segment_parts` → dynamic assignment of the canonical points → of the Gaussians, and the
+   quasi-static binding pairs mapped to Gaussian indices;
+3. Lucas–Kanade tracks of points on the frame-0 object mask through the whole video, each bound to the
+   nearest projected visible Gaussian at frame 0 (within ``match_px``);
+4. :func:`run_stage1` → T^d(t);
+5. an :class:`ObjectMotion` with K = 2 parts (0: static base at identity, 1: the dynamic part) and a
+   joint fitted to T^d(t) (:func:`fit_joint`).
+
+The helpers :func:`build_cloud`, :func:`track_object` and :func:`stage1_config` are shared with the
+``rigid`` baseline. Only numpy and the toolkit's light modules are imported at module level; torch,
+OpenCV and SciPy are imported inside the functions that use them, so listing methods stays cheap.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from arthoi_bench.api.method import Ablation, MethodSpec, RunContext
+from arthoi_bench.api.result import HOIResult, JointEstimate, ObjectMotion
+from arthoi_bench.api.sample import Sample
+from arthoi_bench.geometry.camera import project_points
+
+if TYPE_CHECKING:
+    from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
+    from arthoi_bench.methods.arthoi.stage1 import Stage1Config, Stage1Result
+
+__all__ = [
+    "SPEC",
+    "ArthoiConfig",
+    "StageOptions",
+    "TrackBinding",
+    "build_cloud",
+    "fit_part_joint",
+    "run",
+    "run_stage1_logged",
+    "stage1_config",
+    "track_object",
+]
+
+
+@dataclass(frozen=True)
+class StageOptions:
+    """Options shared by ``arthoi`` and the ``rigid`` baseline (Gaussians, tracks, Stage I)."""
+
+    max_gaussians: int = field(default=3000, metadata={"help": "at most this many object Gaussians"})
+    appearance_iterations: int = field(
+        default=60, metadata={"help": "Adam steps of the frame-0 appearance fit (0: skip it)"}
+    )
+    n_track_points: int = field(
+        default=400, metadata={"help": "points tracked on the frame-0 object mask for L_tr"}
+    )
+    match_px: float = field(
+        default=1.5, metadata={"help": "a track binds to the nearest visible Gaussian within this, pixels"}
+    )
+    iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
+    lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
+    lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
+    use_Ls: bool = field(default=True, metadata={"help": "Stage I: use the smoothness loss L_s"})
+    use_Ltr: bool = field(default=True, metadata={"help": "Stage I: use the tracking loss L_tr"})
+    resolution_scale: float = field(
+        default=1.0, metadata={"help": "Stage I: render at this fraction of the video size"}
+    )
+    backend: str = field(default="auto", metadata={"help": "rasterizer backend: auto, torch, numba, gsplat"})
+    min_rotation_deg: float = field(
+        default=5.0, metadata={"help": "joint fit: revolute above this largest rotation, degrees"}
+    )
+
+
+@dataclass(frozen=True)
+class ArthoiConfig(StageOptions):
+    """Options of the ``arthoi`` method (Stage I loss weights: the paper's §4 values)."""
+
+    lambda_a: float = field(default=0.05, metadata={"help": "Stage I: weight λ_a of the binding-pair loss"})
+    use_La: bool = field(default=True, metadata={"help": "Stage I: use the binding-pair loss L_a"})
+
+
+@dataclass(frozen=True)
+class TrackBinding:
+    """Tracks of the whole video and the Gaussians they follow.
+
+    Attributes:
+        tracks: (T, M, 2) pixel positions (u, v), NaN where lost.
+        gaussians: (M,) Gaussian index each track follows, −1 for none.
+        n_tracked: M.
+        n_bound: tracks bound to a Gaussian.
+    """
+
+    tracks: np.ndarray
+    gaussians: np.ndarray
+    n_tracked: int
+    n_bound: int
+
+
+def stage1_config(config: StageOptions) -> Stage1Config:
+    """The :class:`Stage1Config` of a method config: every field both define; ``use_La`` off if absent."""
+    from arthoi_bench.methods.arthoi.stage1 import Stage1Config
+
+    names = {f.name for f in dataclasses.fields(Stage1Config)}
+    values: dict[str, Any] = {
+        f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name in names
+    }
+    values.setdefault("use_La", False)
+    return Stage1Config(**values)
+
+
+def build_cloud(sample: Sample, config: StageOptions, ctx: RunContext) -> tuple[GaussianCloud, np.ndarray]:
+    """Canonical Gaussians (subsampled) with an optional appearance fit to frame 0.
+
+    Args:
+        sample: the sample (canonical object, frame 0, its object mask and the camera are read).
+        config: options (``max_gaussians``, ``appearance_iterations``, ``backend``).
+        ctx: run context (its ``rng`` draws the subsample).
+
+    Returns:
+        The cloud (``point_index`` maps Gaussians to canonical points) and the appearance loss curve
+        (empty when skipped).
+    """
+    from arthoi_bench.methods.arthoi.object_gaussians import fit_appearance, gaussians_from_canonical
+
+    cloud = gaussians_from_canonical(sample.canonical_object, max_gaussians=config.max_gaussians, rng=ctx.rng)
+    curve = np.zeros(0)
+    if config.appearance_iterations > 0:
+        cloud, curve = fit_appearance(
+            cloud, sample.video[0], sample.masks.object[0], sample.camera.K, sample.camera.world2cam,
+            iterations=config.appearance_iterations, backend=config.backend,
+        )  # fmt: skip
+    return cloud, curve
+
+
+def track_object(
+    sample: Sample, cloud: GaussianCloud, point_visible: np.ndarray, config: StageOptions
+) -> TrackBinding:
+    """Track points on the frame-0 object mask to the last frame and bind each to a visible Gaussian.
+
+    Args:
+        sample: the sample (video, object masks, camera).
+        cloud: the canonical Gaussians.
+        point_visible: (P,) bool canonical points visible at frame 0 (e.g. ``render_canonical``).
+        config: options (``n_track_points``, ``match_px``).
+
+    Returns:
+        The tracks (NaN where lost) and their Gaussians.
+    """
+    from arthoi_bench.methods.arthoi.flow_segmentation import map_tracks_to_gaussians
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker, sample_track_points
+
+    video = sample.video
+    points = sample_track_points(sample.masks.object[0], video[0], config.n_track_points, min_distance=2.0)
+    if len(points) == 0:
+        empty = np.zeros((len(video), 0, 2))
+        return TrackBinding(empty, np.zeros(0, dtype=np.int64), 0, 0)
+    tracks, visible = LucasKanadeTracker().track(video, points, 0, len(video) - 1)
+    tracks = np.where(visible[..., None], tracks, np.nan)
+    uv, _ = project_points(cloud.means, sample.camera.K, sample.camera.world2cam)
+    candidates = np.flatnonzero(np.asarray(point_visible, dtype=bool)[cloud.point_index])
+    gaussians = map_tracks_to_gaussians(points, uv, candidates, config.match_px)
+    return TrackBinding(tracks, gaussians, len(points), int((gaussians >= 0).sum()))
+
+
+def run_stage1_logged(
+    sample: Sample,
+    cloud: GaussianCloud,
+    is_dynamic: np.ndarray,
+    binding: TrackBinding,
+    pairs: np.ndarray | None,
+    config: StageOptions,
+    ctx: RunContext,
+    label: str,
+) -> Stage1Result:
+    """:func:`run_stage1` with the context's progress bar advanced once per frame.
+
+    Args:
+        sample: the sample.
+        cloud: canonical Gaussians.
+        is_dynamic: (N,) bool moving Gaussians.
+        binding: tracks and their Gaussians.
+        pairs: (E, 2) Gaussian binding pairs or None.
+        config: options.
+        ctx: run context.
+        label: progress-bar description.
+
+    Returns:
+        The Stage I result.
+    """
+    from arthoi_bench.methods.arthoi.stage1 import run_stage1
+
+    bar = ctx.track(range(1, sample.n_frames), label, total=sample.n_frames - 1)
+
+    def progress(t: int, n_frames: int, seconds: float) -> None:
+        next(bar, None)
+
+    result = run_stage1(
+        sample, cloud, is_dynamic, binding.tracks if binding.n_tracked else None,
+        binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
+    )  # fmt: skip
+    for _ in bar:  # close the bar
+        pass
+    return result
+
+
+def fit_part_joint(transforms: np.ndarray, points: np.ndarray, config: StageOptions) -> JointEstimate | None:
+    """:func:`fit_joint` about the centroid of ``points``; None when it cannot be fitted."""
+    from arthoi_bench.methods.common.joint_fit import fit_joint
+
+    reference = points.mean(axis=0) if len(points) else None
+    try:
+        return fit_joint(transforms, np.deg2rad(config.min_rotation_deg), reference_point=reference)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+
+
+def _gaussian_pairs(
+    point_pairs: np.ndarray, points: np.ndarray, cloud: GaussianCloud, is_dynamic: np.ndarray
+) -> np.ndarray:
+    """Binding pairs over canonical points → over Gaussians.
+
+    Each point maps to its nearest Gaussian (itself when it was kept by the subsampling); pairs whose
+    ends land on the wrong side (a static first or dynamic second Gaussian) are dropped, duplicates merged.
+    """
+    from scipy.spatial import cKDTree
+
+    if len(point_pairs) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    _, nearest = cKDTree(cloud.means).query(points[point_pairs.reshape(-1)])
+    pairs = np.asarray(nearest, dtype=np.int64).reshape(-1, 2)
+    pairs = pairs[is_dynamic[pairs[:, 0]] & ~is_dynamic[pairs[:, 1]]]
+    return np.unique(pairs, axis=0).astype(np.int64)
+
+
+def _static_result(
+    sample: Sample, n_parts: int, timings: dict[str, float], diagnostics: dict[str, Any]
+) -> HOIResult:
+    """Identity transforms, all points on part 0, no joints."""
+    transforms = np.broadcast_to(np.eye(4), (n_parts, sample.n_frames, 4, 4)).copy()
+    labels = np.zeros(len(sample.canonical_object.points), dtype=np.int64)
+    return HOIResult(
+        sample_id=sample.id, method=SPEC.name, ablation="full", n_frames=sample.n_frames, fps=sample.fps,
+        object_motion=ObjectMotion(transforms, labels, joints=(None,) * n_parts),
+        timings=timings, diagnostics=diagnostics,
+    )  # fmt: skip
+
+
+def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
+    """ArtHOI object reconstruction: segmentation + Stage I (see the module docstring).
+
+    Args:
+        sample: the sample's inputs (video, object masks, camera, canonical object).
+        config: options.
+        ctx: run context (``rng``, ``log``, ``track``).
+
+    Returns:
+        An :class:`HOIResult` with K = 2: part 0 the static base (identity), part 1 the dynamic part with
+        the Stage I transforms; ``point_labels`` over all canonical points; joints (None, fitted joint).
+        Diagnostics: ``stage1_loss_curves`` (T, iterations), ``appearance_loss`` (iterations,),
+        ``n_binding_pairs``, ``pos_prompts`` / ``neg_prompts``, ``t_src`` / ``t_tgt``, track counts.
+        A sample where no point moves gives identity transforms (K = 1) and a log line.
+    """
+    from arthoi_bench.methods.arthoi.flow_segmentation import segment_parts
+
+    start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    tic = time.perf_counter()
+    cloud, appearance_loss = build_cloud(sample, config, ctx)
+    timings["gaussians"] = time.perf_counter() - tic
+
+    tic = time.perf_counter()
+    segmentation = segment_parts(sample)
+    timings["segmentation"] = time.perf_counter() - tic
+    point_dynamic = np.asarray(segmentation.point_is_dynamic, dtype=bool)
+    is_dynamic = point_dynamic[cloud.point_index]
+    diagnostics: dict[str, Any] = {
+        "appearance_loss": appearance_loss,
+        "pos_prompts": np.asarray(segmentation.pos_prompts, dtype=np.float64),
+        "neg_prompts": np.asarray(segmentation.neg_prompts, dtype=np.float64),
+        "t_src": int(segmentation.t_src),
+        "t_tgt": int(segmentation.t_tgt),
+        "n_gaussians": len(cloud),
+        "n_dynamic_gaussians": int(is_dynamic.sum()),
+        "n_dynamic_tracks": int(segmentation.diagnostics.get("n_dynamic_tracks", 0)),
+    }
+    if not is_dynamic.any() or is_dynamic.all():
+        what = "no" if not is_dynamic.any() else "every"
+        ctx.log(f"arthoi: sample '{sample.id}': segmentation found {what} Gaussian moving; static result")
+        timings["total"] = time.perf_counter() - start
+        return _static_result(sample, 1, timings, diagnostics)
+
+    pairs = _gaussian_pairs(
+        np.asarray(segmentation.binding_pairs, dtype=np.int64), sample.canonical_object.points, cloud,
+        is_dynamic,
+    )  # fmt: skip
+    diagnostics["n_binding_pairs"] = len(pairs)
+
+    tic = time.perf_counter()
+    render = segmentation.diagnostics["render"]
+    binding = track_object(sample, cloud, render.point_visible, config)
+    timings["tracking"] = time.perf_counter() - tic
+    diagnostics["n_tracks"] = binding.n_tracked
+    diagnostics["n_bound_tracks"] = binding.n_bound
+
+    tic = time.perf_counter()
+    stage1 = run_stage1_logged(
+        sample, cloud, is_dynamic, binding, pairs if len(pairs) else None, config, ctx, "arthoi stage I"
+    )
+    timings["stage1"] = time.perf_counter() - tic
+    diagnostics["stage1_loss_curves"] = stage1.loss_curves
+    diagnostics["stage1_iterations"] = np.asarray(stage1.timings["iterations"])
+
+    dynamic = stage1.part_transforms
+    transforms = np.stack([np.broadcast_to(np.eye(4), dynamic.shape), dynamic])
+    points = sample.canonical_object.points
+    joint = fit_part_joint(dynamic, points[point_dynamic], config)
+    ctx.log(
+        f"arthoi: sample '{sample.id}': {int(is_dynamic.sum())}/{len(cloud)} dynamic Gaussians, "
+        f"{len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound tracks, "
+        f"joint {joint.joint_type if joint is not None else 'none'}, stage I {timings['stage1']:.1f} s"
+    )
+    timings["total"] = time.perf_counter() - start
+    return HOIResult(
+        sample_id=sample.id, method=SPEC.name, ablation="full", n_frames=sample.n_frames, fps=sample.fps,
+        object_motion=ObjectMotion(
+            part_transforms=transforms, point_labels=point_dynamic.astype(np.int64), joints=(None, joint)
+        ),
+        timings=timings, diagnostics=diagnostics,
+    )  # fmt: skip
+
+
+SPEC = MethodSpec(
+    name="arthoi",
+    description=(
+        "ArtHOI, object part so far: flow-based part segmentation + per-frame SE(3) of the dynamic part "
+        "(Stage I, L_r^o + L_a + L_s + L_tr); the human Stage II is not implemented yet"
+    ),
+    config_cls=ArthoiConfig,
+    run=run,
+    ablations={
+        "full": Ablation("all Stage I losses (the paper's weights)"),
+        "no_La": Ablation("without the articulation-preserving binding loss", {"use_La": False}),
+        "no_Ls": Ablation("without the smoothness loss", {"use_Ls": False}),
+        "no_Ltr": Ablation("without the tracking loss", {"use_Ltr": False}),
+    },
+    capabilities=frozenset({"HOI", "RGB", "Art", "Phy", "ZS"}),
+    kind="method",
+    reference="ArtHOI (paper/arthoi-paper.tex)",
+)

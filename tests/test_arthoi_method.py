@@ -1,0 +1,119 @@
+"""The ``arthoi`` method plugin and the ``rigid`` baseline on a tiny synthetic cabinet."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arthoi_bench.api.method import MethodSpec
+from arthoi_bench.api.result import HOIResult
+from arthoi_bench.api.sample import Sample
+from arthoi_bench.datasets.synth_artic import SyntheticSet
+from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set
+from arthoi_bench.methods.arthoi.method import SPEC as ARTHOI
+from arthoi_bench.methods.arthoi.method import stage1_config
+from arthoi_bench.methods.baselines.rigid import SPEC as RIGID
+from arthoi_bench.metrics.articulation import ROTATION_ERROR
+from arthoi_bench.runner import Context
+
+SEED = 6
+
+
+def _sample(root: Path, n_frames: tuple[int, int]) -> Sample:
+    config = SynthConfig(
+        width=64, height=48, min_frames=n_frames[0], max_frames=n_frames[1], n_points=1500, supersample=1,
+        assets=("proc-cabinet",),
+    )  # fmt: skip
+    generate_set(root, SEED, config=config, show_progress=False, workers=1)
+    dataset = SyntheticSet(root, SEED)
+    return dataset.get(next(iter(dataset.ids())))
+
+
+@pytest.fixture(scope="module")
+def short_sample(tmp_path_factory: pytest.TempPathFactory) -> Sample:
+    return _sample(tmp_path_factory.mktemp("synth-short"), (8, 10))
+
+
+def _run(spec: MethodSpec, sample: Sample, ablation: str | None = None) -> HOIResult:
+    start = time.perf_counter()
+    config = spec.resolve_config(ablation, {"iterations": "30"})
+    result = spec.run(sample.for_method(spec.uses_ground_truth), config, Context(seed=0, show_progress=False))
+    seconds = time.perf_counter() - start
+    record = ROTATION_ERROR.evaluate(result, sample, {})
+    print(
+        f"\n{spec.name}/{ablation or spec.default_ablation} on {sample.id} (T = {sample.n_frames}): "
+        f"{seconds:.1f} s, rotation error {record.status} mean {record.values.get('mean')} "
+        f"max {record.values.get('max')}, timings {dict(result.timings)}"
+    )
+    return result
+
+
+def _check(result: HOIResult, sample: Sample, n_parts: int) -> None:
+    result.validate(n_points=len(sample.canonical_object.points))
+    motion = result.object_motion
+    assert motion is not None
+    assert result.n_frames == sample.n_frames
+    assert motion.part_transforms.shape == (n_parts, sample.n_frames, 4, 4)
+    assert len(motion.joints) == n_parts
+    np.testing.assert_allclose(motion.part_transforms[:, 0], np.broadcast_to(np.eye(4), (n_parts, 4, 4)))
+    assert motion.point_labels.min() >= 0 and motion.point_labels.max() < n_parts
+
+
+def test_ablations_set_the_intended_flags() -> None:
+    expected = {
+        "full": (True, True, True),
+        "no_La": (False, True, True),
+        "no_Ls": (True, False, True),
+        "no_Ltr": (True, True, False),
+    }
+    assert set(ARTHOI.ablations) == set(expected)
+    for name, flags in expected.items():
+        config = stage1_config(ARTHOI.resolve_config(name))
+        assert (config.use_La, config.use_Ls, config.use_Ltr) == flags, name
+    rigid = stage1_config(RIGID.resolve_config())
+    assert (rigid.use_La, rigid.use_Ls, rigid.use_Ltr) == (False, True, True)
+    assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
+    assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
+
+
+def test_spec_modules_import_no_torch() -> None:
+    code = (
+        "import sys, arthoi_bench.methods.arthoi.method, arthoi_bench.methods.baselines.rigid; "
+        "print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_arthoi_on_short_sample(short_sample: Sample) -> None:
+    result = _run(ARTHOI, short_sample)
+    n_parts = result.object_motion.part_transforms.shape[0]  # type: ignore[union-attr]
+    # A sample whose door has not started moving yet gives the static result (K = 1).
+    assert n_parts in (1, 2)
+    _check(result, short_sample, n_parts)
+    assert {"gaussians", "segmentation", "total"} <= set(result.timings)
+
+
+def test_rigid_on_short_sample(short_sample: Sample) -> None:
+    result = _run(RIGID, short_sample)
+    _check(result, short_sample, 1)
+    assert (result.object_motion.point_labels == 0).all()  # type: ignore[union-attr]
+    assert {"gaussians", "tracking", "stage1"} <= set(result.timings)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ablation", ["full", "no_La", "no_Ls", "no_Ltr", "rigid"])
+def test_moving_sample(tmp_path_factory: pytest.TempPathFactory, ablation: str) -> None:
+    sample = _sample(tmp_path_factory.getbasetemp() / "synth-moving", (20, 20))
+    if ablation == "rigid":
+        _check(_run(RIGID, sample), sample, 1)
+        return
+    result = _run(ARTHOI, sample, ablation)
+    _check(result, sample, 2)
+    assert np.isfinite(result.diagnostics["stage1_loss_curves"][1:, 0]).all()
+    assert result.diagnostics["n_binding_pairs"] >= 0
