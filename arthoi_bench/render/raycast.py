@@ -36,6 +36,8 @@ import trimesh
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from arthoi_bench.geometry.camera import project_points
+
 __all__ = [
     "PinholeCamera",
     "RenderOutput",
@@ -114,12 +116,8 @@ class PinholeCamera:
             pixel centres) and (N,) camera-frame depth z in metres.
         """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        cam = pts @ self.world2cam[:3, :3].T + self.world2cam[:3, 3]
-        z = cam[:, 2]
-        pix = cam @ self.K.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = pix[:, :2] / pix[:, 2:3]
-        return uv, z
+        with np.errstate(divide="ignore", invalid="ignore"):  # points on the camera plane give inf
+            return project_points(pts, self.K, self.world2cam)
 
 
 def look_at(
