@@ -14,10 +14,15 @@ def user_cache_dir() -> Path:
     return Path(base) / "arthoi-bench"
 
 
-def resolve_data_root(cli_value: str | os.PathLike | None = None) -> Path:
-    """Data root: ``--data-root``, else ``$ARTHOI_DATA``, else ``<user cache>/data``."""
-    if cli_value:
-        return Path(cli_value).expanduser()
-    if os.environ.get(DATA_ENV):
-        return Path(os.environ[DATA_ENV]).expanduser()
+def resolve_data_root(
+    cli_value: str | os.PathLike | None = None, fallback: str | os.PathLike | None = None
+) -> Path:
+    """The data root.
+
+    Order: ``--data-root``, else ``$ARTHOI_DATA``, else ``fallback`` (e.g. the root a run used), else
+    ``<user cache>/data``.
+    """
+    for value in (cli_value, os.environ.get(DATA_ENV), fallback):
+        if value:
+            return Path(value).expanduser()
     return user_cache_dir() / "data"

@@ -260,11 +260,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     run = RunDir(Path(args.run_dir))
     config = run.read_config()
     identity = config["identity"]
-    data_root = (
-        resolve_data_root(args.data_root)
-        if (args.data_root or _env_data_root())
-        else Path(config["data_root"])
-    )
+    data_root = resolve_data_root(args.data_root, fallback=config["data_root"])
     dataset = _open_dataset(
         identity["dataset"]["name"], data_root, identity["dataset"].get("seed"), False, not args.quiet
     )
@@ -277,14 +273,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
     print(f"scored {scores['run']['n_samples']} samples -> {run.scores_path}")
     _print_scores(scores)
     return 0
-
-
-def _env_data_root() -> str | None:
-    import os
-
-    from arthoi_bench.paths import DATA_ENV
-
-    return os.environ.get(DATA_ENV)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
