@@ -12,6 +12,7 @@ import time
 import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -38,6 +39,7 @@ class Context:
     seed: int
     run: RunDir | None = None
     show_progress: bool = True
+    artifacts: Path | None = None
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self) -> None:
@@ -90,7 +92,10 @@ def run_method(
                 # A corrupt result is recomputed, never silently scored; say so in the log.
                 run.log(f"recomputing {sample_id}: stored result unreadable ({exc})")
         sample = dataset.get(sample_id)
-        ctx = Context(seed=sample_seed(seed, sample_id), run=run, show_progress=show_progress)
+        ctx = Context(
+            seed=sample_seed(seed, sample_id), run=run, show_progress=show_progress,
+            artifacts=run.artifact_dir(sample_id),
+        )  # fmt: skip
         start = time.perf_counter()
         result = spec.run(sample.for_method(spec.uses_ground_truth), config, ctx)
         elapsed = time.perf_counter() - start

@@ -86,6 +86,10 @@ class RunDir:
         """Path stem of one sample's result pair."""
         return self.path / "results" / check_name("sample id", sample_id)
 
+    def artifact_dir(self, sample_id: str) -> Path:
+        """``artifacts/<sample id>/``: a method's extra files for people (videos, meshes, plots)."""
+        return self.path / "artifacts" / check_name("sample id", sample_id)
+
     def has_result(self, sample_id: str) -> bool:
         """Whether a complete result pair exists (the json is written last, so it marks completion)."""
         stem = self.result_stem(sample_id)

@@ -39,10 +39,13 @@ def short_sample(tmp_path_factory: pytest.TempPathFactory) -> Sample:
     return _sample(tmp_path_factory.mktemp("synth-short"), (8, 10))
 
 
-def _run(spec: MethodSpec, sample: Sample, ablation: str | None = None) -> HOIResult:
+def _run(
+    spec: MethodSpec, sample: Sample, ablation: str | None = None, artifacts: Path | None = None
+) -> HOIResult:
     start = time.perf_counter()
     config = spec.resolve_config(ablation, {"iterations": "30"})
-    result = spec.run(sample.for_method(spec.uses_ground_truth), config, Context(seed=0, show_progress=False))
+    ctx = Context(seed=0, show_progress=False, artifacts=artifacts)
+    result = spec.run(sample.for_method(spec.uses_ground_truth), config, ctx)
     seconds = time.perf_counter() - start
     record = ROTATION_ERROR.evaluate(result, sample, {})
     print(
@@ -99,11 +102,17 @@ def test_arthoi_on_short_sample(short_sample: Sample) -> None:
     assert {"gaussians", "segmentation", "total"} <= set(result.timings)
 
 
-def test_rigid_on_short_sample(short_sample: Sample) -> None:
-    result = _run(RIGID, short_sample)
+def test_rigid_on_short_sample(short_sample: Sample, tmp_path: Path) -> None:
+    result = _run(RIGID, short_sample, artifacts=tmp_path / "artifacts")
     _check(result, short_sample, 1)
     assert (result.object_motion.point_labels == 0).all()  # type: ignore[union-attr]
-    assert {"gaussians", "tracking", "stage1"} <= set(result.timings)
+    assert {"gaussians", "tracking", "stage1", "outputs"} <= set(result.timings)
+    names = {
+        "gaussians_ply": "gaussians.ply", "overlay_mp4": "overlay.mp4", "stage1_loss_png": "stage1_loss.png"
+    }  # fmt: skip
+    assert result.diagnostics["outputs"] == names
+    for name in names.values():
+        assert (tmp_path / "artifacts" / name).stat().st_size > 0
 
 
 @pytest.mark.slow

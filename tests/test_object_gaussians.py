@@ -55,3 +55,37 @@ def test_appearance_fit_recovers_colours_of_a_render():
     assert losses[-1] < 0.1 * losses[0]
     visible = np.abs(means[:, 0]) < 0.25  # interior Gaussians (edge ones are partly cut by the image)
     assert np.abs(fitted.colors[visible] - truth.colors[visible]).mean() < 0.06
+
+
+def test_pixel_gaussians_lie_on_the_surface_with_the_pixel_colours() -> None:
+    from arthoi_bench.api import CanonicalObject
+    from arthoi_bench.geometry.camera import project_points
+    from arthoi_bench.methods.arthoi.object_gaussians import concatenate_clouds, pixel_gaussians
+
+    width, height, focal = 20, 16, 30.0
+    K = np.array([[focal, 0, (width - 1) / 2], [0, focal, (height - 1) / 2], [0, 0, 1]])
+    world2cam = np.eye(4)  # camera at the origin looking along +z
+    gx, gy = np.meshgrid(np.linspace(-0.6, 0.6, 41), np.linspace(-0.5, 0.5, 31))
+    points = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 2.0)])  # the plane z = 2 m
+    canonical = CanonicalObject(
+        vertices=points[:3], faces=np.array([[0, 1, 2]]), vertex_colors=np.zeros((3, 3), np.uint8),
+        points=points, point_colors=np.zeros((len(points), 3), np.uint8),
+        point_normals=np.tile([0.0, 0.0, -1.0], (len(points), 1)),
+    )  # fmt: skip
+    depth = np.full((height, width), 2.0)
+    depth[:, :3] = 0.0  # no surface there
+    image = np.random.default_rng(1).integers(0, 256, (height, width, 3), dtype=np.uint8)
+    mask = np.ones((height, width), dtype=bool)
+    mask[0] = False  # an occluder over the first row
+    cloud = pixel_gaussians(canonical, depth, image, mask, K, world2cam)
+    assert len(cloud) == (height - 1) * (width - 3)
+    np.testing.assert_allclose(cloud.means[:, 2], 2.0)
+    uv, _ = project_points(cloud.means, K, world2cam)
+    cols, rows = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+    np.testing.assert_allclose(uv, np.column_stack([cols, rows]), atol=1e-9)  # pixel centres
+    np.testing.assert_allclose(cloud.colors, image[rows, cols] / 255.0)
+    np.testing.assert_allclose(cloud.scales[:, 0], 0.6 * 2.0 / focal)  # 0.6 pixel footprints
+    distances = np.linalg.norm(cloud.means[:, None] - points[None], axis=-1)
+    np.testing.assert_allclose(distances[np.arange(len(cloud)), cloud.point_index], distances.min(axis=1))
+    both = concatenate_clouds(cloud, cloud)
+    assert len(both) == 2 * len(cloud) and both.point_index.shape == (2 * len(cloud),)

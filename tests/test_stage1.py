@@ -198,3 +198,71 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     )
     assert (w_half, h_half) == (WIDTH // 2, HEIGHT // 2)
     np.testing.assert_allclose(K_half[0, 2].item(), (camera.K[0, 2] + 0.5) / 2 - 0.5)
+
+
+# ------------------------------------------------------------------------------------------ robustness
+def test_orthonormalise_projects_onto_rotations() -> None:
+    from arthoi_bench.methods.arthoi.stage1 import orthonormalise
+
+    exact = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(40.0))
+    np.testing.assert_allclose(orthonormalise(torch.as_tensor(exact)).numpy(), exact, atol=1e-12)
+    noisy = exact.copy()
+    noisy[:3, :3] += 1e-3 * np.random.default_rng(0).standard_normal((3, 3))
+    fixed = orthonormalise(torch.as_tensor(noisy)).numpy()
+    np.testing.assert_allclose(fixed[:3, :3] @ fixed[:3, :3].T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(fixed[:3, :3]) == pytest.approx(1.0)
+    np.testing.assert_allclose(fixed[:3, 3], exact[:3, 3])
+    assert np.degrees(geodesic_angle(fixed[:3, :3], exact[:3, :3])) < 0.2
+
+
+def test_non_finite_loss_ends_the_frame_at_the_warm_start(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, optimise_frame
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, _pairs, gt = door_scene
+    overflow = np.full_like(tracks[2], 1e200)  # squared pixel errors overflow to inf
+    pose, history = optimise_frame(
+        2, CloudTensors.from_cloud(cloud), torch.as_tensor(is_dynamic), sample.video[2],
+        sample.masks.object[2], overflow, track_gaussians, None, torch.as_tensor(gt[1]),
+        torch.as_tensor(gt[0]), sample.camera, Stage1Config(track_robust_px=0.0),
+    )  # fmt: skip
+    assert history == []
+    np.testing.assert_allclose(pose.numpy(), gt[1] @ np.linalg.inv(gt[0]) @ gt[1], atol=1e-9)
+
+
+def test_robust_track_loss_resists_tracks_stuck_on_the_frame(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    # A third of the door's tracks stay where they started (they followed the static frame instead).
+    # This little scene moves its tracks by ~2 px in all, so the Cauchy scale is a fraction of that.
+    stuck = tracks.copy()
+    stuck[:, ::3] = tracks[:1, ::3]
+    plain = run_stage1(
+        sample, cloud, is_dynamic, stuck, track_gaussians, pairs,
+        Stage1Config(track_robust_px=0.0, colour_gain=False, beta_silhouette=0.0),
+    )  # fmt: skip
+    robust = run_stage1(
+        sample, cloud, is_dynamic, stuck, track_gaussians, pairs,
+        Stage1Config(track_robust_px=0.3, colour_gain=False, beta_silhouette=0.0),
+    )  # fmt: skip
+    plain_err = _errors_deg(plain.part_transforms, gt).max()
+    robust_err = _errors_deg(robust.part_transforms, gt).max()
+    assert robust_err < 1.0, robust_err
+    assert plain_err > 5.0, plain_err
+
+
+def test_colour_gain_absorbs_shading_of_the_turning_part(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    # The door darkens by 20 % after frame 0 (it turns away from the light); the frame stays as it was.
+    video = sample.video.astype(np.float64)
+    door_pixels = sample.masks.object.copy()
+    door_pixels[:, :, : WIDTH // 2] = False  # crude, but the gain only has to explain the door
+    from types import SimpleNamespace as NS
+
+    darker = np.where(door_pixels[..., None] & (np.arange(len(video)) > 0)[:, None, None, None], 0.8, 1.0)
+    shaded = NS(video=np.clip(video * darker + 0.5, 0, 255).astype(np.uint8), masks=sample.masks,
+                camera=sample.camera)  # fmt: skip
+    config = Stage1Config(use_Ltr=False, lambda_tr=0.0, beta_silhouette=0.0)
+    result = run_stage1(shaded, cloud, is_dynamic, None, None, pairs, config)
+    gain = result.timings["colour_gain"]
+    np.testing.assert_allclose(gain[0], 1.0)
+    assert np.all(np.abs(gain[-1] - 0.8) < 0.1), gain[-1]
+    assert _errors_deg(result.part_transforms, gt).max() < 3.0

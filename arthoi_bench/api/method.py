@@ -11,6 +11,7 @@ import difflib
 import typing
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
@@ -38,6 +39,9 @@ class RunContext(Protocol):
 
     seed: int
     rng: np.random.Generator
+    #: Folder for the sample's extra files (videos, meshes, plots), created by whoever writes there; None
+    #: (or absent, for contexts written before it existed): write none.
+    artifacts: Path | None
 
     def log(self, message: str) -> None:
         """Write a line to the run log (and the console when verbose)."""

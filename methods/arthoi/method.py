@@ -32,6 +32,7 @@ from arthoi_bench.api.sample import Sample
 from arthoi_bench.geometry.camera import project_points
 
 if TYPE_CHECKING:
+    from arthoi_bench.methods.arthoi.flow_segmentation import CanonicalRender
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
     from arthoi_bench.methods.arthoi.stage1 import Stage1Config, Stage1Result
 
@@ -53,7 +54,13 @@ __all__ = [
 class StageOptions:
     """Options shared by ``arthoi`` and the ``rigid`` baseline (Gaussians, tracks, Stage I)."""
 
-    max_gaussians: int = field(default=3000, metadata={"help": "at most this many object Gaussians"})
+    max_gaussians: int = field(
+        default=3000, metadata={"help": "at most this many Gaussians from the canonical surface points"}
+    )
+    pixel_gaussians: bool = field(
+        default=True,
+        metadata={"help": "replace the Gaussians seen at frame 0 by one per object pixel of frame 0"},
+    )
     appearance_iterations: int = field(
         default=60, metadata={"help": "Adam steps of the frame-0 appearance fit (0: skip it)"}
     )
@@ -66,6 +73,18 @@ class StageOptions:
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
+    beta_silhouette: float = field(
+        default=0.1, metadata={"help": "Stage I: weight β of the silhouette term of L_r^o"}
+    )
+    track_robust_px: float = field(
+        default=3.0, metadata={"help": "Stage I: Cauchy scale of L_tr, pixels (0: the paper's L2)"}
+    )
+    track_norm_px: float = field(
+        default=1.0, metadata={"help": "Stage I: L_tr divides squared pixel errors by this squared, pixels"}
+    )
+    colour_gain: bool = field(
+        default=True, metadata={"help": "Stage I: fit a per-frame RGB gain of the dynamic Gaussians"}
+    )
     use_Ls: bool = field(default=True, metadata={"help": "Stage I: use the smoothness loss L_s"})
     use_Ltr: bool = field(default=True, metadata={"help": "Stage I: use the tracking loss L_tr"})
     resolution_scale: float = field(
@@ -74,6 +93,10 @@ class StageOptions:
     backend: str = field(default="auto", metadata={"help": "rasterizer backend: auto, torch, numba, gsplat"})
     min_rotation_deg: float = field(
         default=5.0, metadata={"help": "joint fit: revolute above this largest rotation, degrees"}
+    )
+    write_outputs: bool = field(
+        default=True,
+        metadata={"help": "write gaussians.ply, overlay.mp4 and stage1_loss.png into the run's artifacts/"},
     )
 
 
@@ -114,21 +137,46 @@ def stage1_config(config: StageOptions) -> Stage1Config:
     return Stage1Config(**values)
 
 
-def build_cloud(sample: Sample, config: StageOptions, ctx: RunContext) -> tuple[GaussianCloud, np.ndarray]:
-    """Canonical Gaussians (subsampled) with an optional appearance fit to frame 0.
+def build_cloud(
+    sample: Sample, config: StageOptions, ctx: RunContext, render: CanonicalRender | None = None
+) -> tuple[GaussianCloud, np.ndarray]:
+    """Canonical Gaussians (subsampled surface points, plus pixel Gaussians) fitted to frame 0.
 
     Args:
         sample: the sample (canonical object, frame 0, its object mask and the camera are read).
-        config: options (``max_gaussians``, ``appearance_iterations``, ``backend``).
+        config: options (``max_gaussians``, ``pixel_gaussians``, ``appearance_iterations``, ``backend``).
         ctx: run context (its ``rng`` draws the subsample).
+        render: the canonical render (:func:`render_canonical`); needed for ``pixel_gaussians``.
 
     Returns:
         The cloud (``point_index`` maps Gaussians to canonical points) and the appearance loss curve
         (empty when skipped).
     """
-    from arthoi_bench.methods.arthoi.object_gaussians import fit_appearance, gaussians_from_canonical
+    from arthoi_bench.methods.arthoi.object_gaussians import (
+        concatenate_clouds,
+        fit_appearance,
+        gaussians_from_canonical,
+        pixel_gaussians,
+    )
 
     cloud = gaussians_from_canonical(sample.canonical_object, max_gaussians=config.max_gaussians, rng=ctx.rng)
+    if config.pixel_gaussians:
+        if render is None:
+            raise ValueError("build_cloud: pixel_gaussians needs the canonical render")
+        camera = sample.camera
+        pixels = pixel_gaussians(
+            sample.canonical_object, render.depth, sample.video[0], sample.masks.object[0], camera.K,
+            camera.world2cam,
+        )  # fmt: skip
+        # The pixel Gaussians stand for the surface seen at frame 0; keep the others (back, inside).
+        hidden = ~np.asarray(render.point_visible, dtype=bool)[cloud.point_index]
+        cloud = concatenate_clouds(
+            type(cloud)(
+                cloud.means[hidden], cloud.quats[hidden], cloud.scales[hidden], cloud.opacities[hidden],
+                cloud.colors[hidden], cloud.point_index[hidden],
+            ),
+            pixels,
+        )  # fmt: skip
     curve = np.zeros(0)
     if config.appearance_iterations > 0:
         cloud, curve = fit_appearance(
@@ -209,6 +257,51 @@ def run_stage1_logged(
     return result
 
 
+def write_outputs(
+    sample: Sample,
+    cloud: GaussianCloud,
+    is_dynamic: np.ndarray,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    stage1: Stage1Result,
+    config: StageOptions,
+    ctx: RunContext,
+) -> dict[str, str]:
+    """Write the files of :mod:`~arthoi_bench.methods.arthoi.outputs` to ``ctx.artifacts``.
+
+    Args:
+        sample: the sample (video, camera, fps).
+        cloud: canonical Gaussians.
+        is_dynamic: (N,) bool Gaussians of the moving part (the PLY's ``part``).
+        part_of_gaussian: (N,) index into ``part_transforms`` of each Gaussian.
+        part_transforms: (K, T, 4, 4) the result's transforms.
+        stage1: Stage I result (loss curves, iterations).
+        config: options (``write_outputs``, ``backend``).
+        ctx: run context; without an ``artifacts`` folder nothing is written.
+
+    Returns:
+        ``{name: file name}`` of the files written in ``ctx.artifacts`` (empty when none).
+    """
+    from arthoi_bench.methods.arthoi.outputs import write_gaussians_ply, write_loss_plot, write_overlay_mp4
+
+    folder = getattr(ctx, "artifacts", None)
+    if not config.write_outputs or folder is None:
+        return {}
+    folder.mkdir(parents=True, exist_ok=True)
+    written = {
+        "gaussians_ply": write_gaussians_ply(folder / "gaussians.ply", cloud, is_dynamic),
+        "overlay_mp4": write_overlay_mp4(
+            folder / "overlay.mp4", sample.video, cloud, part_of_gaussian, part_transforms, sample.camera,
+            sample.fps, backend=config.backend,
+        ),  # fmt: skip
+        "stage1_loss_png": write_loss_plot(
+            folder / "stage1_loss.png", stage1.loss_curves, np.asarray(stage1.timings["iterations"]),
+            f"Stage I losses, {sample.id}",
+        ),  # fmt: skip
+    }
+    return {name: path.name for name, path in written.items()}
+
+
 def fit_part_joint(transforms: np.ndarray, points: np.ndarray, config: StageOptions) -> JointEstimate | None:
     """:func:`fit_joint` about the centroid of ``points``; None when it cannot be fitted."""
     from arthoi_bench.methods.common.joint_fit import fit_joint
@@ -272,12 +365,13 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     timings: dict[str, float] = {}
 
     tic = time.perf_counter()
-    cloud, appearance_loss = build_cloud(sample, config, ctx)
-    timings["gaussians"] = time.perf_counter() - tic
-
-    tic = time.perf_counter()
     segmentation = segment_parts(sample)
     timings["segmentation"] = time.perf_counter() - tic
+    render = segmentation.diagnostics["render"]
+
+    tic = time.perf_counter()
+    cloud, appearance_loss = build_cloud(sample, config, ctx, render)
+    timings["gaussians"] = time.perf_counter() - tic
     point_dynamic = np.asarray(segmentation.point_is_dynamic, dtype=bool)
     is_dynamic = point_dynamic[cloud.point_index]
     diagnostics: dict[str, Any] = {
@@ -303,7 +397,6 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     diagnostics["n_binding_pairs"] = len(pairs)
 
     tic = time.perf_counter()
-    render = segmentation.diagnostics["render"]
     binding = track_object(sample, cloud, render.point_visible, config)
     timings["tracking"] = time.perf_counter() - tic
     diagnostics["n_tracks"] = binding.n_tracked
@@ -321,6 +414,13 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     transforms = np.stack([np.broadcast_to(np.eye(4), dynamic.shape), dynamic])
     points = sample.canonical_object.points
     joint = fit_part_joint(dynamic, points[point_dynamic], config)
+    tic = time.perf_counter()
+    outputs = write_outputs(
+        sample, cloud, is_dynamic, is_dynamic.astype(np.int64), transforms, stage1, config, ctx
+    )
+    if outputs:
+        timings["outputs"] = time.perf_counter() - tic
+        diagnostics["outputs"] = outputs
     ctx.log(
         f"arthoi: sample '{sample.id}': {int(is_dynamic.sum())}/{len(cloud)} dynamic Gaussians, "
         f"{len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound tracks, "

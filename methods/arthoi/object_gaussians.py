@@ -179,3 +179,76 @@ def fit_appearance(
         point_index=cloud.point_index,
     )
     return fitted, losses
+
+
+def pixel_gaussians(
+    canonical: CanonicalObject,
+    frame_depth: np.ndarray,
+    image: np.ndarray,
+    mask: np.ndarray,
+    K: np.ndarray,
+    world2cam: np.ndarray,
+    stride: int = 1,
+    opacity: float = 0.9,
+    footprint_ratio: float = 0.6,
+    thickness_ratio: float = 0.1,
+) -> GaussianCloud:
+    """One flat Gaussian per object pixel of frame 0, on the canonical surface, with the pixel's colour.
+
+    Surface samples of the canonical object carry its texture only as finely as they are spaced (20k
+    samples over a whole cabinet leave a few per video pixel at best, and a Gaussian render of them is
+    visibly blurred); the first video frame carries it at the video's resolution. Each object pixel is
+    lifted onto the canonical surface with the canonical object's own depth render at that pixel (the
+    canonical object *is* frame 0), so nothing here reads ground-truth depth.
+
+    Args:
+        canonical: the canonical object (its points and normals give each Gaussian its orientation and
+            the canonical point it stands for).
+        frame_depth: (H, W) camera-z depth of the canonical mesh rendered with the sample's camera, metres,
+            0 where no surface (e.g. ``CanonicalRender.depth``).
+        image: (H, W, 3) uint8 frame 0.
+        mask: (H, W) bool object mask of frame 0 (pixels of occluders are skipped).
+        K: (3, 3) intrinsics, pixels.
+        world2cam: (4, 4) extrinsics.
+        stride: take every ``stride``-th pixel along each axis.
+        opacity: opacity of every Gaussian.
+        footprint_ratio: tangent standard deviation as a fraction of the pixel footprint ``z / f``
+            (times ``stride``).
+        thickness_ratio: scale along the normal relative to the tangent scale.
+
+    Returns:
+        The cloud; ``point_index`` is the nearest canonical surface point of each Gaussian.
+    """
+    from scipy.spatial import cKDTree
+
+    from arthoi_bench.geometry.camera import backproject_pixels
+
+    depth = np.asarray(frame_depth, dtype=np.float64)
+    keep = np.asarray(mask, dtype=bool) & (depth > 0)
+    grid = np.zeros_like(keep)
+    grid[::stride, ::stride] = True
+    rows, cols = np.nonzero(keep & grid)
+    uv = np.column_stack([cols, rows]).astype(np.float64)
+    z = depth[rows, cols]
+    K = np.asarray(K, dtype=np.float64)
+    means = backproject_pixels(uv, z, K, np.asarray(world2cam, dtype=np.float64))
+    _, nearest = cKDTree(canonical.points).query(means)
+    nearest = np.asarray(nearest, dtype=np.int64)
+    focal = 0.5 * (float(K[0][0]) + float(K[1][1]))
+    tangent = footprint_ratio * stride * z / focal
+    return GaussianCloud(
+        means=means,
+        quats=quat_from_normals(canonical.point_normals[nearest].astype(np.float64)),
+        scales=np.column_stack([tangent, tangent, thickness_ratio * tangent]),
+        opacities=np.full(len(means), opacity),
+        colors=np.asarray(image)[rows, cols].astype(np.float64) / 255.0,
+        point_index=nearest,
+    )
+
+
+def concatenate_clouds(*clouds: GaussianCloud) -> GaussianCloud:
+    """One cloud holding the Gaussians of all ``clouds`` in order."""
+    return GaussianCloud(
+        *(np.concatenate([getattr(c, name) for c in clouds]) for name in
+          ("means", "quats", "scales", "opacities", "colors", "point_index"))
+    )  # fmt: skip

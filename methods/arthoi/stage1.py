@@ -35,10 +35,27 @@ Losses (all differentiable in ξ):
   gradient blows up at the identity. At ``t = 1`` there is no velocity to compare with (``T_{t−2}``
   is missing) and ``L_s`` is skipped: penalising ``Δ_1 − I`` instead would pull the first frame, and
   through the warm starts every later one, back towards the rest pose.
-- ``L_tr`` (paper Eq. L_tr): mean over usable tracks of ``‖p̂ − p‖² / track_norm_px²`` where
+- ``L_tr`` (paper Eq. L_tr): mean over usable tracks of ``ρ(‖p̂ − p‖) / track_norm_px²`` where
   ``p̂ = Σ_k w_k π(T μ_k(0))`` is the weighted projection of the Gaussians a track is bound to (one
   Gaussian, or K with weights as in the paper's soft influence) in full-resolution pixels. Only tracks
-  bound to dynamic Gaussians count (static ones carry no motion).
+  bound to dynamic Gaussians count (static ones carry no motion). The paper's ρ is the square; ours is
+  by default the Cauchy kernel ``ρ(r) = c² log(1 + r²/c²)`` (c = ``track_robust_px``; equal to r² for
+  r ≪ c), because a few tracks always follow the wrong thing — a static point that the segmentation put
+  on the moving part, a track that slid off the part's edge: on the metaworld door, 44 of 189 tracks
+  bound to dynamic Gaussians lay on the static frame, and under L2 they held the door back until the
+  estimate lagged 20° behind (then the warm starts ran away). ``track_robust_px = 0`` is the paper's L2.
+
+Beyond the paper (tested on a scene with a known answer):
+
+- **Colour gain** (``colour_gain``, on by default): the dynamic Gaussians' colours are multiplied by a
+  per-frame RGB gain optimised with the pose (warm-started from t−1). The appearance is fitted to frame 0
+  only, and a part that turns changes its shading (synth-artic and real videos are lit). Without a gain
+  the photometric minimum moves off the true pose: on the metaworld door at a 24° opening, with the
+  true part labels, RGB alone was lowest 1° away from the truth.
+
+Numerical safety: an iteration whose loss or gradient is not finite ends the frame (the best finite
+iterate is kept), and every returned pose is projected back onto SO(3) (:func:`orthonormalise`), so
+products of many warm starts cannot drift off the rotation group.
 
 Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
 this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
@@ -82,8 +99,16 @@ class Stage1Config:
     lambda_tr: float = field(default=2.0, metadata={"help": "weight λ_tr of the tracking loss"})
     lambda_a: float = field(default=0.05, metadata={"help": "weight λ_a of the binding-pair loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "weight λ_s of the smoothness loss"})
+    binding_in_pixels: bool = field(
+        default=False,
+        metadata={"help": "measure L_a's distance changes in pixels at the part's depth (False: metres)"},
+    )
     track_norm_px: float = field(
         default=1.0, metadata={"help": "L_tr divides squared pixel errors by this squared, pixels"}
+    )
+    track_robust_px: float = field(
+        default=3.0,
+        metadata={"help": "Cauchy scale c of L_tr, pixels: c² log(1 + r²/c²) per track (0: plain L2)"},
     )
     smooth_length_m: float = field(
         default=0.1, metadata={"help": "L_s divides translation differences by this, metres"}
@@ -94,6 +119,11 @@ class Stage1Config:
     patience: int = field(
         default=15, metadata={"help": "iterations without such improvement before stopping"}
     )
+    colour_gain: bool = field(
+        default=True,
+        metadata={"help": "fit a per-frame RGB gain of the dynamic Gaussians (shading changes as they turn)"},
+    )
+    lr_gain: float = field(default=1e-2, metadata={"help": "Adam lr of the colour gain, per step"})
     grad_clip: float = field(default=1.0, metadata={"help": "gradient-norm clip of the increment"})
     resolution_scale: float = field(
         default=1.0, metadata={"help": "render at this fraction of the video size"}
@@ -147,7 +177,8 @@ class Stage1Result:
     Attributes:
         part_transforms: (T, 4, 4) float64 canonical → world transform of the dynamic part per frame.
         loss_curves: (T, iterations) total loss per iteration, NaN after early stopping (row 0 all NaN).
-        timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run.
+        timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run,
+            ``colour_gain`` (T, 3) fitted gains (ones when off).
     """
 
     part_transforms: np.ndarray
@@ -198,6 +229,24 @@ def _invert(transform: Tensor) -> Tensor:
     rot_t = transform[:3, :3].T
     top = torch.cat([rot_t, -(rot_t @ transform[:3, 3])[:, None]], dim=1)
     return torch.cat([top, transform[3:]], dim=0)
+
+
+def orthonormalise(transform: Tensor) -> Tensor:
+    """The nearest rigid transform: the rotation block projected onto SO(3) by SVD, translation kept.
+
+    Args:
+        transform: (4, 4) nearly rigid transform.
+
+    Returns:
+        (4, 4) transform whose rotation block is exactly orthonormal with determinant +1.
+    """
+    u, _, vh = torch.linalg.svd(transform[:3, :3])
+    fix = torch.ones(3, dtype=transform.dtype)
+    fix[2] = torch.sign(torch.linalg.det(u @ vh))
+    out = transform.clone()
+    out[:3, :3] = (u * fix) @ vh
+    out[3] = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=transform.dtype)
+    return out
 
 
 def warm_start(t_prev: Tensor, t_prev2: Tensor | None) -> Tensor:
@@ -301,6 +350,7 @@ def optimise_frame(
     camera: Camera,
     config: Stage1Config,
     track_weights: np.ndarray | None = None,
+    gain: Tensor | None = None,
 ) -> tuple[Tensor, list[float]]:
     """Optimise the dynamic part's pose ``T^d(t)`` for one frame.
 
@@ -318,6 +368,9 @@ def optimise_frame(
         camera: the fixed camera (``K``, ``world2cam``, ``width``, ``height``).
         config: settings.
         track_weights: (M, K) weights of ``track_gaussians`` (rows are normalised); None is uniform.
+        gain: (3,) float64 RGB gain of the dynamic Gaussians' colours, the warm start of this frame; when
+            ``config.colour_gain`` it is optimised with the pose and **updated in place** to the gain of
+            the returned pose. None: no gain.
 
     Returns:
         ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
@@ -362,12 +415,22 @@ def optimise_frame(
         means64 = cloud.means.to(torch.float64)
         rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
         pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
+    binding_unit_m = 1.0
+    if config.binding_in_pixels and pairs_ok is not None:
+        # Metres per pixel at the bound points' depth: a change of one pixel-footprint counts as 1.
+        depth = (moved_start[pairs_ok[0][:, 0]] @ world2cam[:3, :3].T + world2cam[:3, 3])[:, 2]
+        binding_unit_m = float(depth.clamp(min=1e-3).mean()) / float(k_full[0, 0])
 
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    optimiser = torch.optim.Adam(
-        [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
-    )
+    groups = [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
+    fit_gain = gain is not None and config.colour_gain
+    gain_param = None
+    if fit_gain:
+        gain_param = gain.detach().clone().to(torch.float64).requires_grad_(True)
+        groups.append({"params": [gain_param], "lr": config.lr_gain})
+    optimiser = torch.optim.Adam(groups)
+    dyn_colour = dyn[:, None].to(cloud.colors.dtype)
     to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
 
     def current_pose() -> Tensor:
@@ -375,17 +438,21 @@ def optimise_frame(
 
     history: list[float] = []
     best_loss, best_pose = math.inf, start.clone()
+    best_gain = None if gain_param is None else gain_param.detach().clone()
     ref_loss, last_improved = math.inf, 0
     for iteration in range(config.iterations):
         optimiser.zero_grad()
         pose = current_pose()
         means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), dyn)
+        colours = cloud.colors
+        if gain_param is not None:
+            colours = colours * (1 + dyn_colour * (gain_param.to(dtype) - 1))
         out = rasterize(
             means,
             quats,
             cloud.scales,
             cloud.opacities,
-            cloud.colors,
+            colours,
             world2cam,
             K,
             width,
@@ -401,7 +468,8 @@ def optimise_frame(
         if pairs_ok is not None:
             pairs, dyn_rest, static_rest, rest = pairs_ok
             moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
-            loss = loss + config.lambda_a * (((moved - static_rest).norm(dim=-1) - rest) ** 2).sum()
+            change = ((moved - static_rest).norm(dim=-1) - rest) / binding_unit_m
+            loss = loss + config.lambda_a * (change**2).sum()
         if config.use_Ls and t_prev2 is not None:
             delta = pose @ inv_prev
             diff = delta - prev_delta
@@ -412,21 +480,35 @@ def optimise_frame(
             canon = cloud.means.to(torch.float64)[idx.reshape(-1)]
             uv = _project(canon @ pose[:3, :3].T + pose[:3, 3], world2cam, k_full).reshape(*idx.shape, 2)
             predicted = (weights[..., None] * uv).sum(dim=1)
-            track_loss = (((predicted - targets) / config.track_norm_px) ** 2).sum(dim=-1).mean()
+            squared = ((predicted - targets) ** 2).sum(dim=-1)
+            if config.track_robust_px > 0:
+                scale_sq = config.track_robust_px**2
+                squared = scale_sq * torch.log1p(squared / scale_sq)
+            track_loss = squared.mean() / config.track_norm_px**2
             loss = loss + config.lambda_tr * track_loss
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
         value = float(loss.detach())
+        if not math.isfinite(value):
+            break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
+        if gain_param is not None:
+            torch.nn.utils.clip_grad_norm_([gain_param], config.grad_clip)
+        if not torch.isfinite(grad_norm):
+            break
         history.append(value)
         if value < best_loss:
             best_loss, best_pose = value, pose.detach().clone()
+            if gain_param is not None:
+                best_gain = gain_param.detach().clone()
         # Early stopping: the best loss must improve by early_stop_rel (relative) within `patience` steps.
         if value < ref_loss * (1 - config.early_stop_rel):
             ref_loss, last_improved = value, iteration
         elif iteration - last_improved >= config.patience:
             break
         optimiser.step()
-    return best_pose, history
+    if gain is not None and best_gain is not None:
+        gain.copy_(best_gain.to(gain.dtype))
+    return orthonormalise(best_pose), history
 
 
 # ------------------------------------------------------------------------------------------ all frames
@@ -466,19 +548,28 @@ def run_stage1(
     curves = np.full((n_frames, config.iterations), np.nan)
     per_frame = np.zeros(n_frames)
     iterations = np.zeros(n_frames, dtype=np.int64)
+    gain = torch.ones(3, dtype=torch.float64) if config.colour_gain else None
+    gains = np.ones((n_frames, 3))
     begin = time.perf_counter()
     for t in range(1, n_frames):
         tic = time.perf_counter()
         pose, history = optimise_frame(
             t, tensors, dyn, sample.video[t], sample.masks.object[t],
             None if tracks is None else tracks[t], track_gaussians, binding_pairs,
-            poses[-1], poses[-2] if len(poses) >= 2 else None, sample.camera, config, track_weights,
+            poses[-1], poses[-2] if len(poses) >= 2 else None, sample.camera, config, track_weights, gain,
         )  # fmt: skip
+        if gain is not None:
+            gains[t] = gain.numpy()
         poses.append(pose)
         curves[t, : len(history)] = history
         iterations[t] = len(history)
         per_frame[t] = time.perf_counter() - tic
         if progress is not None:
             progress(t, n_frames, float(per_frame[t]))
-    timings = {"total_s": time.perf_counter() - begin, "per_frame_s": per_frame, "iterations": iterations}
+    timings = {
+        "total_s": time.perf_counter() - begin,
+        "per_frame_s": per_frame,
+        "iterations": iterations,
+        "colour_gain": gains,
+    }
     return Stage1Result(torch.stack(poses).numpy(), curves, timings)

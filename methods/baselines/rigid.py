@@ -26,6 +26,7 @@ from arthoi_bench.methods.arthoi.method import (
     fit_part_joint,
     run_stage1_logged,
     track_object,
+    write_outputs,
 )
 
 
@@ -53,11 +54,11 @@ def run(sample: Sample, config: RigidConfig, ctx: RunContext) -> HOIResult:
     timings: dict[str, float] = {}
 
     tic = time.perf_counter()
-    cloud, appearance_loss = build_cloud(sample, config, ctx)
+    render = render_canonical(sample, supersample=1)
+    cloud, appearance_loss = build_cloud(sample, config, ctx, render)
     timings["gaussians"] = time.perf_counter() - tic
 
     tic = time.perf_counter()
-    render = render_canonical(sample, supersample=1)
     binding = track_object(sample, cloud, render.point_visible, config)
     timings["tracking"] = time.perf_counter() - tic
 
@@ -69,6 +70,12 @@ def run(sample: Sample, config: RigidConfig, ctx: RunContext) -> HOIResult:
     transforms = stage1.part_transforms[None]
     points = sample.canonical_object.points
     joint = fit_part_joint(stage1.part_transforms, points, config)
+    tic = time.perf_counter()
+    outputs = write_outputs(
+        sample, cloud, is_dynamic, np.zeros(len(cloud), dtype=np.int64), transforms, stage1, config, ctx
+    )
+    if outputs:
+        timings["outputs"] = time.perf_counter() - tic
     kind = joint.joint_type if joint is not None else "none"
     ctx.log(
         f"rigid: sample '{sample.id}': {len(cloud)} Gaussians, {binding.n_bound}/{binding.n_tracked} bound "
@@ -83,6 +90,8 @@ def run(sample: Sample, config: RigidConfig, ctx: RunContext) -> HOIResult:
         "n_tracks": binding.n_tracked,
         "n_bound_tracks": binding.n_bound,
     }
+    if outputs:
+        diagnostics["outputs"] = outputs
     return HOIResult(
         sample_id=sample.id, method=SPEC.name, ablation="default", n_frames=sample.n_frames,
         fps=sample.fps,

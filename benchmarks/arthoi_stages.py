@@ -1,0 +1,72 @@
+"""Time per stage of the ``arthoi`` method on one synth-artic sample cut to N frames.
+
+Budget (issue 4, DESIGN.md §9): segmentation + Stage I of a 60-frame sample at the default resolution
+under 2 minutes on the 2-core CPU machine. The script prints each stage's seconds, the budgeted sum and
+its ratio to the budget, and the rotation error of the dynamic part on those frames (for orientation).
+
+    python benchmarks/arthoi_stages.py --sample 00-metaworld-door --frames 60 --data DATA
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+BUDGET_S = 120.0
+
+
+def main() -> int:
+    from arthoi_bench.geometry.rotations import geodesic_angle
+    from arthoi_bench.methods.arthoi.method import SPEC
+    from arthoi_bench.paths import resolve_data_root
+    from arthoi_bench.registry import get_dataset
+    from arthoi_bench.runner import Context
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sample", default="00-metaworld-door", help="sample id of the default set")
+    parser.add_argument("--frames", type=int, default=60, help="cut the video to its first N frames")
+    parser.add_argument("--data", default=None, help="data root (default: $ARTHOI_DATA or the user cache)")
+    parser.add_argument("--seed", type=int, default=0, help="synth-artic set seed")
+    parser.add_argument("-o", "--option", action="append", default=[], help="method option key=value")
+    args = parser.parse_args()
+
+    spec = get_dataset("synth-artic")
+    dataset = spec.open(resolve_data_root(args.data), args.seed)
+    full = dataset.get(args.sample)
+    n = min(args.frames, full.n_frames)
+    sample = full.for_method(())
+    masks = dataclasses.replace(sample.masks, object=sample.masks.object[:n])
+    sample = dataclasses.replace(sample, video=sample.video[:n], masks=masks)
+    overrides = dict(item.split("=", 1) for item in args.option)
+    overrides.setdefault("write_outputs", "false")
+    config = SPEC.resolve_config(None, overrides)
+    start = time.perf_counter()
+    result = SPEC.run(sample, config, Context(seed=0, show_progress=False))
+    wall = time.perf_counter() - start
+    timings = dict(result.timings)
+    size = f"{sample.camera.width}x{sample.camera.height}"
+    print(f"arthoi on {args.sample} (seed {args.seed}), {n} frames at {size}")
+    for stage in ("segmentation", "gaussians", "tracking", "stage1", "outputs"):
+        if stage in timings:
+            print(f"  {stage:13s} {timings[stage]:8.2f} s")
+    budgeted = sum(timings.get(k, 0.0) for k in ("segmentation", "gaussians", "tracking", "stage1"))
+    print(f"  {'total':13s} {wall:8.2f} s")
+    verdict = "met" if budgeted <= BUDGET_S else "MISSED"
+    print(f"segmentation + Gaussians + tracking + Stage I: {budgeted:.1f} s = {budgeted / BUDGET_S:.2f} x")
+    print(f"  the {BUDGET_S:.0f} s budget ({verdict})")
+    iterations = np.asarray(result.diagnostics.get("stage1_iterations", np.zeros(1)))
+    print(f"Stage I iterations per frame: mean {iterations[1:].mean():.1f}, max {iterations.max()}")
+    gt = full.ground_truth.part_transforms[:, :n]
+    motion = [geodesic_angle(g[-1, :3, :3], np.eye(3)) + np.linalg.norm(g[-1, :3, 3]) for g in gt]
+    moving = int(np.argmax(motion))
+    estimate = result.object_motion.part_transforms[-1]  # type: ignore[union-attr]
+    errors = np.degrees(geodesic_angle(estimate[1:, :3, :3], gt[moving, 1:, :3, :3]))
+    print(f"rotation error of the moving part here: mean {errors.mean():.2f} deg, max {errors.max():.2f} deg")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
