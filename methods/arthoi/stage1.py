@@ -99,10 +99,6 @@ class Stage1Config:
     lambda_tr: float = field(default=2.0, metadata={"help": "weight λ_tr of the tracking loss"})
     lambda_a: float = field(default=0.05, metadata={"help": "weight λ_a of the binding-pair loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "weight λ_s of the smoothness loss"})
-    binding_in_pixels: bool = field(
-        default=False,
-        metadata={"help": "measure L_a's distance changes in pixels at the part's depth (False: metres)"},
-    )
     track_norm_px: float = field(
         default=1.0, metadata={"help": "L_tr divides squared pixel errors by this squared, pixels"}
     )
@@ -415,11 +411,6 @@ def optimise_frame(
         means64 = cloud.means.to(torch.float64)
         rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
         pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
-    binding_unit_m = 1.0
-    if config.binding_in_pixels and pairs_ok is not None:
-        # Metres per pixel at the bound points' depth: a change of one pixel-footprint counts as 1.
-        depth = (moved_start[pairs_ok[0][:, 0]] @ world2cam[:3, :3].T + world2cam[:3, 3])[:, 2]
-        binding_unit_m = float(depth.clamp(min=1e-3).mean()) / float(k_full[0, 0])
 
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -468,8 +459,7 @@ def optimise_frame(
         if pairs_ok is not None:
             pairs, dyn_rest, static_rest, rest = pairs_ok
             moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
-            change = ((moved - static_rest).norm(dim=-1) - rest) / binding_unit_m
-            loss = loss + config.lambda_a * (change**2).sum()
+            loss = loss + config.lambda_a * (((moved - static_rest).norm(dim=-1) - rest) ** 2).sum()
         if config.use_Ls and t_prev2 is not None:
             delta = pose @ inv_prev
             diff = delta - prev_delta
