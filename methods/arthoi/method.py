@@ -70,6 +70,9 @@ class StageOptions:
     match_px: float = field(
         default=1.5, metadata={"help": "a track binds to the nearest visible Gaussian within this, pixels"}
     )
+    track_window_px: int = field(
+        default=9, metadata={"help": "Lucas-Kanade window of the L_tr tracks, pixels (smaller drifts less)"}
+    )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
@@ -208,7 +211,8 @@ def track_object(
     if len(points) == 0:
         empty = np.zeros((len(video), 0, 2))
         return TrackBinding(empty, np.zeros(0, dtype=np.int64), 0, 0)
-    tracks, visible = LucasKanadeTracker().track(video, points, 0, len(video) - 1)
+    tracker = LucasKanadeTracker(win_size=config.track_window_px)
+    tracks, visible = tracker.track(video, points, 0, len(video) - 1)
     tracks = np.where(visible[..., None], tracks, np.nan)
     uv, _ = project_points(cloud.means, sample.camera.K, sample.camera.world2cam)
     candidates = np.flatnonzero(np.asarray(point_visible, dtype=bool)[cloud.point_index])
