@@ -1,5 +1,6 @@
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -147,3 +148,16 @@ def test_cli_reports_a_missing_frame_in_one_line_and_keeps_results(tiny_set, tmp
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "labels/00001.png: missing frame" in err
     assert stored.read_bytes() == before
+
+
+def test_a_cached_set_of_another_generator_version_is_not_complete(tmp_path: Path) -> None:
+    from arthoi_bench.datasets.synth_artic.generator import GENERATOR_VERSION, is_complete
+    from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION
+
+    folder = tmp_path / "seed-0"
+    folder.mkdir()
+    manifest = {"generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert is_complete(folder)
+    (folder / "manifest.json").write_text(json.dumps({**manifest, "generator_version": "1"}))
+    assert not is_complete(folder)

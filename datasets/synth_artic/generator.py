@@ -32,7 +32,9 @@ from arthoi_bench.datasets.synth_artic.assets import list_assets
 from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
 from arthoi_bench.fileio import atomic_write_json
 
-GENERATOR_VERSION = "1"
+#: Bump whenever generation changes what a seed produces: a cached set of another version is regenerated.
+#: "2": cameras on the hinge side (docs/datasets.md); some "1" sets on disk predate that rule.
+GENERATOR_VERSION = "2"
 
 #: The default set: every real asset and every procedural kind once (12 samples).
 DEFAULT_ASSETS: tuple[str, ...] = tuple(list_assets())
