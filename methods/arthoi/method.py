@@ -173,13 +173,7 @@ def build_cloud(
         )  # fmt: skip
         # The pixel Gaussians stand for the surface seen at frame 0; keep the others (back, inside).
         hidden = ~np.asarray(render.point_visible, dtype=bool)[cloud.point_index]
-        cloud = concatenate_clouds(
-            type(cloud)(
-                cloud.means[hidden], cloud.quats[hidden], cloud.scales[hidden], cloud.opacities[hidden],
-                cloud.colors[hidden], cloud.point_index[hidden],
-            ),
-            pixels,
-        )  # fmt: skip
+        cloud = concatenate_clouds(cloud.select(hidden), pixels)
     curve = np.zeros(0)
     if config.appearance_iterations > 0:
         cloud, curve = fit_appearance(

@@ -8,7 +8,7 @@ surface without holes. The thin axis follows the point normal. Frames: canonical
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -37,6 +37,10 @@ class GaussianCloud:
 
     def __len__(self) -> int:
         return len(self.means)
+
+    def select(self, index: np.ndarray) -> GaussianCloud:
+        """The Gaussians at ``index`` (an int index array or an (N,) bool mask), every field alike."""
+        return GaussianCloud(*(getattr(self, f.name)[index] for f in fields(self)))
 
 
 def quat_from_normals(normals: np.ndarray) -> np.ndarray:
@@ -248,7 +252,5 @@ def pixel_gaussians(
 
 def concatenate_clouds(*clouds: GaussianCloud) -> GaussianCloud:
     """One cloud holding the Gaussians of all ``clouds`` in order."""
-    return GaussianCloud(
-        *(np.concatenate([getattr(c, name) for c in clouds]) for name in
-          ("means", "quats", "scales", "opacities", "colors", "point_index"))
-    )  # fmt: skip
+    columns = (np.concatenate([getattr(c, f.name) for c in clouds]) for f in fields(GaussianCloud))
+    return GaussianCloud(*columns)

@@ -415,9 +415,8 @@ def optimise_frame(
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     groups = [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
-    fit_gain = gain is not None and config.colour_gain
     gain_param = None
-    if fit_gain:
+    if gain is not None and config.colour_gain:
         gain_param = gain.detach().clone().to(torch.float64).requires_grad_(True)
         groups.append({"params": [gain_param], "lr": config.lr_gain})
     optimiser = torch.optim.Adam(groups)
