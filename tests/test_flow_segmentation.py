@@ -7,6 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.methods.arthoi.flow_segmentation import (
     AMBIGUOUS,
     DYNAMIC,
@@ -19,6 +20,7 @@ from arthoi_bench.methods.arthoi.flow_segmentation import (
     render_canonical,
     segment_parts,
     select_frames,
+    unchanged_pixels,
 )
 from arthoi_bench.methods.arthoi.prompt_segmenter import (
     GrabCutSegmenter,
@@ -295,3 +297,43 @@ def test_segment_parts_recovers_the_door(cabinet):
         assert pred[pairs[:, 0]].all() and not pred[pairs[:, 1]].any()
         points = cabinet.canonical_object.points
         assert (np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1) <= 0.05).all()
+
+
+def test_unchanged_pixels_static_background_moving_square():
+    texture = np.zeros((HEIGHT, WIDTH, 3), dtype=np.uint8)
+    texture[(np.arange(HEIGHT) % 8) < 4] = 200  # horizontal stripes: textured, and static
+    n_frames = 8
+    video = np.repeat(texture[None], n_frames, axis=0).copy()
+    masks = np.ones((n_frames, HEIGHT, WIDTH), dtype=bool)
+    patch = np.zeros((12, 12, 3), dtype=np.uint8)
+    patch[:, (np.arange(12) % 6) < 3] = 255  # vertical stripes, period 6 px
+    for t in range(n_frames):  # a textured square slides right by 2 px per frame
+        video[t, 10:22, 10 + 2 * t : 22 + 2 * t] = patch
+    video[4, 40:44, 50:54] = 255  # one noisy frame on the static part
+    unchanged = unchanged_pixels(video, masks, 0, min_frames=2)
+    stripes_edge = (np.arange(HEIGHT) % 4 == 0) | (np.arange(HEIGHT) % 4 == 3)
+    static_rows = np.flatnonzero(stripes_edge[30:-2]) + 30
+    assert unchanged[static_rows].all()  # textured static pixels, the noisy frame (one < min_frames) too
+    flat = texture.copy()
+    flat[:] = 100
+    assert not unchanged_pixels(np.repeat(flat[None], n_frames, axis=0), masks).any()  # no texture
+    assert not unchanged[12:20, 12:20].any()  # the square's interior changes colour as it slides
+    masks[3:, 0:5, 0:5] = False  # leaving the object mask is a change
+    assert not unchanged_pixels(video, masks, 0, min_frames=2)[0:5, 0:5].any()
+    with pytest.raises(ValidationError, match="do not match"):
+        unchanged_pixels(video, masks[:-1].copy())
+
+
+def test_change_veto_removes_static_pixels_only(cabinet):
+    import dataclasses
+
+    from arthoi_bench.methods.arthoi.flow_segmentation import FlowSegmentationConfig
+
+    sample = cabinet.for_method()
+    without = segment_parts(sample, config=dataclasses.replace(FlowSegmentationConfig(), change_veto=False))
+    with_veto = segment_parts(sample)
+    vetoed = without.dynamic_mask & ~with_veto.dynamic_mask
+    assert with_veto.diagnostics["n_vetoed_pixels"] == vetoed.sum()
+    static_part = cabinet.ground_truth.part_masks[0] == 1  # label 1 + k: the base
+    if vetoed.any():
+        assert static_part[vetoed].mean() >= 0.8, static_part[vetoed].mean()

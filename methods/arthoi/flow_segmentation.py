@@ -491,6 +491,78 @@ def binding_pairs(
     return np.stack([gaussians[bound], static[nearest[bound]]], axis=1).astype(np.int64)
 
 
+# ------------------------------------------------------------------------------ 8b. change veto
+def unchanged_pixels(
+    video: np.ndarray,
+    object_masks: np.ndarray,
+    t_ref: int = 0,
+    blur_sigma_px: float = 1.0,
+    threshold: float = 8.0,
+    min_frames: int = 3,
+    detectable_motion_px: float = 3.0,
+) -> np.ndarray:
+    """Pixels of the object at ``t_ref`` whose appearance never changes: evidence of the static part.
+
+    With the camera fixed (DESIGN.md §4), a pixel that shows the same colour in every frame shows a
+    surface that did not move. A pixel *changes* in frame t when its blurred colour differs from frame
+    ``t_ref`` by more than ``threshold`` in some channel, or when it leaves the object mask; it is
+    *unchanged* when that happens in fewer than ``min_frames`` frames (a few noisy frames do not count).
+    The converse does not hold — a static surface occluded by the moving part changes too — so only
+    "unchanged" is used, as a veto on the dynamic mask (:func:`segment_parts`, ``change_veto``).
+
+    An untextured surface does not change colour when it moves either (the aperture problem: on the
+    tests' flat-coloured cabinet 84 % of the pixels an ungated veto removed lay on the moving door), so
+    only *textured* pixels can be unchanged: those where a motion of ``detectable_motion_px`` along the
+    local gradient would exceed ``threshold`` (blurred grey gradient ≥ threshold / detectable_motion_px).
+    A moved texture can also match the old one by chance along thin curves of equal colour; an opening
+    with a 3 × 3 square keeps only unchanged regions at least 3 pixels wide.
+
+    Args:
+        video: (T, H, W, 3) uint8.
+        object_masks: (T, H, W) bool object masks.
+        t_ref: the frame the mask is in (the canonical frame 0).
+        blur_sigma_px: Gaussian blur of the grey images before differencing, pixels (sub-pixel
+            interpolation noise and texture aliasing).
+        threshold: difference (0–255) in any RGB channel that counts as a change.
+        min_frames: a pixel must change in at least this many frames.
+        detectable_motion_px: the texture gate (see above), pixels.
+
+    Returns:
+        (H, W) bool, True where the textured object pixel at ``t_ref`` stays unchanged through the video.
+    """
+    import cv2
+
+    from arthoi_bench.methods.common.point_tracking import to_gray
+
+    video = np.asarray(video)
+    masks = np.asarray(object_masks, dtype=bool)
+    if video.ndim != 4 or masks.shape != video.shape[:3]:
+        raise ValidationError(
+            f"unchanged_pixels: video {video.shape} and object masks {masks.shape} do not match"
+        )
+
+    def blurred(frame: np.ndarray) -> np.ndarray:
+        colour = np.asarray(frame, dtype=np.float32)
+        return cv2.GaussianBlur(colour, (0, 0), blur_sigma_px) if blur_sigma_px > 0 else colour
+
+    reference = blurred(video[t_ref])
+    changes = np.zeros(masks.shape[1:], dtype=np.int32)
+    for t in range(len(video)):
+        if t == t_ref:
+            continue
+        difference = np.abs(blurred(video[t]) - reference).max(axis=-1)  # the most-changed channel
+        changes += (difference > threshold) | ~masks[t]
+    grey = to_gray(video[t_ref]).astype(np.float32)
+    grey = cv2.GaussianBlur(grey, (0, 0), blur_sigma_px) if blur_sigma_px > 0 else grey
+    gradient = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)) / 8.0
+    textured = gradient >= threshold / detectable_motion_px  # Sobel / 8: grey levels per pixel
+    unchanged = (masks[t_ref] & textured & (changes < min_frames)).astype(np.uint8)
+    # A moved texture can match the old one by chance along thin iso-colour curves: keep only regions
+    # at least 3 × 3 pixels wide (morphological opening).
+    unchanged = cv2.morphologyEx(unchanged, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    return unchanged.astype(bool)
+
+
 # ------------------------------------------------------------------------------------ 9. the chain
 @dataclass(frozen=True)
 class FlowSegmentationConfig:
@@ -522,6 +594,11 @@ class FlowSegmentationConfig:
         binding_min_px: smallest quasi-static threshold, pixels.
         binding_radius: binding radius r, metres.
         match_px: a tracked point maps to the nearest visible Gaussian within this distance, pixels.
+        change_veto: pixels of the segmenter's dynamic mask that never change colour through the video
+            (:func:`unchanged_pixels`) are static (beyond the paper: the classical segmenter grows over
+            similarly textured static surfaces).
+        change_threshold: grey-level change of :func:`unchanged_pixels`.
+        change_min_frames: frames a pixel must change in (:func:`unchanged_pixels`).
         seed: seeds point sampling and k-means.
     """
 
@@ -544,6 +621,9 @@ class FlowSegmentationConfig:
     binding_min_px: float = 1.0
     binding_radius: float = 0.05
     match_px: float = 1.5
+    change_veto: bool = True
+    change_threshold: float = 8.0
+    change_min_frames: int = 3
     seed: int = 0
 
 
@@ -645,6 +725,13 @@ def segment_parts(
     else:
         dynamic_mask, segmenter_path = segmenter.segment(render.image, pos, neg, render.mask), "segment"
     dynamic_mask = np.asarray(dynamic_mask, dtype=bool) & render.mask
+    n_vetoed = 0
+    if config.change_veto:
+        unchanged = unchanged_pixels(
+            video, object_masks, 0, threshold=config.change_threshold, min_frames=config.change_min_frames
+        )
+        n_vetoed = int((dynamic_mask & unchanged).sum())
+        dynamic_mask &= ~unchanged
 
     means = canonical.points.astype(np.float64)
     radii = config.splat_scale * local_spacing(means)
@@ -684,6 +771,7 @@ def segment_parts(
         "s_static": s_static,
         "render": render,
         "segmenter_path": segmenter_path,
+        "n_vetoed_pixels": n_vetoed,
     }
     return SegmentationResult(
         point_is_dynamic=refined,

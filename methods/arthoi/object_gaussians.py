@@ -9,10 +9,14 @@ surface without holes. The thin axis follows the point normal. Frames: canonical
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from arthoi_bench.api import CanonicalObject
+
+if TYPE_CHECKING:
+    from torch import Tensor
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,27 @@ def gaussians_from_canonical(
         colors=canonical.point_colors[index].astype(np.float64) / 255.0,
         point_index=index,
     )
+
+
+SILHOUETTE_TEMPERATURE = 0.03
+"""Default τ of :func:`soft_silhouette` (alpha units)."""
+
+
+def soft_silhouette(alpha: Tensor, temperature: float = SILHOUETTE_TEMPERATURE) -> Tensor:
+    """Differentiable alpha threshold ``sigmoid((α − ½)/τ)``: the silhouette of a Gaussian render.
+
+    The paper's silhouette is "alpha thresholding", which has no gradient; this is its smooth version.
+
+    Args:
+        alpha: (H, W) accumulated opacity in [0, 1].
+        temperature: τ; smaller is closer to a hard threshold.
+
+    Returns:
+        (H, W) soft silhouette in (0, 1).
+    """
+    import torch
+
+    return torch.sigmoid((alpha - 0.5) / temperature)
 
 
 def fit_appearance(

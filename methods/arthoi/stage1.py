@@ -371,6 +371,7 @@ def optimise_frame(
     Returns:
         ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
     """
+    from arthoi_bench.methods.arthoi.object_gaussians import soft_silhouette
     from arthoi_bench.render.gaussians import rasterize, transform_gaussians
 
     del t
@@ -451,7 +452,7 @@ def optimise_frame(
         )  # type: ignore[arg-type]
         # RGB only inside the observed mask (background and occluders say nothing about the object's
         # colour); the silhouette term covers the object's extent. Both are means over the crop.
-        silhouette = torch.sigmoid((out.alpha - 0.5) / config.silhouette_temperature)
+        silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
         loss = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).mean() + config.beta_silhouette * (
             (silhouette - mask_target) ** 2
         ).mean()
