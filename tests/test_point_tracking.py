@@ -10,6 +10,7 @@ from arthoi_bench.methods.common.point_tracking import (
     LucasKanadeTracker,
     TracksFileTracker,
     frame_range,
+    normalise_contrast,
     sample_track_points,
     save_tracks_file,
 )
@@ -60,6 +61,41 @@ def test_lk_recovers_known_shift(video, query_points):
     expected = query_points[None] + np.arange(6)[:, None, None] * SHIFT
     error = np.linalg.norm(tracks - expected, axis=-1)[visible]
     assert error.max() < 0.1, error.max()
+
+
+def test_normalise_contrast_cancels_a_brightness_gain(video):
+    gray = video[0, :, :, 0]
+    darker = np.clip(0.7 * gray.astype(np.float64) + 10, 0, 255).astype(np.uint8)
+    a, b = normalise_contrast(gray, 2.0), normalise_contrast(darker, 2.0)
+    inner = (slice(8, -8), slice(8, -8))
+    assert np.abs(a[inner].astype(int) - b[inner].astype(int)).mean() < 2.0
+    raw = np.abs(gray[inner].astype(int) - darker[inner].astype(int)).mean()
+    assert raw > 20
+
+
+def test_normalised_strided_tracks_follow_a_brightening_shift():
+    n_frames = 21
+    plain = _shifted_video(n_frames).astype(np.float64)
+    gain = np.linspace(1.0, 0.6, n_frames)  # the scene darkens by 40 % while it moves
+    video = np.clip(plain * gain[:, None, None, None], 0, 255).astype(np.uint8)
+    inner = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    inner[25:-25, 25:-25] = True
+    points = sample_track_points(inner, video[0], 80, min_distance=5)
+    expected = points + (n_frames - 1) * SHIFT
+    errors = {}
+    for name, tracker in {
+        "plain": LucasKanadeTracker(win_size=9),
+        "normalised": LucasKanadeTracker(win_size=9, normalise_sigma_px=2.0),
+        "normalised, stride 5": LucasKanadeTracker(win_size=9, normalise_sigma_px=2.0, keyframe_stride=5),
+    }.items():
+        tracks, visible = tracker.track(video, points, 0, n_frames - 1)
+        assert visible[-1].mean() > 0.9, name
+        errors[name] = np.median(np.linalg.norm(tracks[-1] - expected, axis=-1)[visible[-1]])
+    # when written: plain 1.86 px, normalised 0.012 px, normalised with stride 5 0.006 px
+    assert errors["plain"] > 0.5, errors
+    assert errors["normalised"] < 0.1 and errors["normalised, stride 5"] < 0.1, errors
+    with pytest.raises(ValidationError, match="keyframe_stride"):
+        LucasKanadeTracker(keyframe_stride=0).track(video, points, 0, 3)
 
 
 def test_lk_tracks_backwards(video, query_points):

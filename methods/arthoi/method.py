@@ -73,6 +73,13 @@ class StageOptions:
     track_window_px: int = field(
         default=9, metadata={"help": "Lucas-Kanade window of the L_tr tracks, pixels (smaller drifts less)"}
     )
+    track_normalise_px: float = field(
+        default=2.0,
+        metadata={"help": "L_tr tracks on contrast-normalised frames of this σ, pixels (0: raw grey)"},
+    )
+    track_keyframe_stride: int = field(
+        default=10, metadata={"help": "L_tr tracks step this many frames at a time (1: frame to frame)"}
+    )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
@@ -205,7 +212,11 @@ def track_object(
     if len(points) == 0:
         empty = np.zeros((len(video), 0, 2))
         return TrackBinding(empty, np.zeros(0, dtype=np.int64), 0, 0)
-    tracker = LucasKanadeTracker(win_size=config.track_window_px)
+    tracker = LucasKanadeTracker(
+        win_size=config.track_window_px,
+        normalise_sigma_px=config.track_normalise_px if config.track_normalise_px > 0 else None,
+        keyframe_stride=config.track_keyframe_stride,
+    )
     tracks, visible = tracker.track(video, points, 0, len(video) - 1)
     tracks = np.where(visible[..., None], tracks, np.nan)
     uv, _ = project_points(cloud.means, sample.camera.K, sample.camera.world2cam)

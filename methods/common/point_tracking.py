@@ -83,6 +83,30 @@ def to_gray(frames: np.ndarray) -> np.ndarray:
     return frames
 
 
+def normalise_contrast(gray: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Local zero-mean, unit-contrast version of a grey image, as uint8 for OpenCV's Lucas–Kanade.
+
+    ``z = (g − G_σ * g) / sqrt(G_σ * (g − G_σ * g)² + 4)``, stored as ``128 + 40 z`` clipped to 0–255. A
+    brightness gain or offset that is smooth over σ cancels (Lucas–Kanade assumes constant brightness;
+    a part that turns towards the light brightens by 25 % on the metaworld door, and the chained tracks
+    lagged the true motion by 6 %); the + 4 (grey levels²) keeps flat regions from amplifying noise.
+
+    Args:
+        gray: (H, W) uint8 grey image.
+        sigma_px: σ of the local mean and contrast, pixels.
+
+    Returns:
+        (H, W) uint8.
+    """
+    import cv2
+
+    image = np.asarray(gray, dtype=np.float32)
+    mean = cv2.GaussianBlur(image, (0, 0), sigma_px)
+    centred = image - mean
+    contrast = np.sqrt(cv2.GaussianBlur(centred * centred, (0, 0), sigma_px) + 4.0)
+    return np.clip(128.0 + 40.0 * centred / contrast, 0, 255).astype(np.uint8)
+
+
 def _check_query(video: np.ndarray, points: np.ndarray, t_src: int, t_tgt: int) -> np.ndarray:
     """Validate a ``track`` call; return the points as (N, 2) float64."""
     is_video = isinstance(video, np.ndarray) and video.ndim == 4 and video.shape[-1] == 3
@@ -119,6 +143,18 @@ class LucasKanadeTracker:
     ``fb_threshold_px``, the forward photometric error exceeds ``max_error``, or it leaves the image.
     A lost point stays invisible for the rest of the call (no re-detection here; callers re-seed).
 
+    Two options make long tracks drift less (both off by default):
+
+    - ``normalise_sigma_px``: track on :func:`normalise_contrast` images, so smooth brightness changes
+      (shading of a turning part) do not bias the solve;
+    - ``keyframe_stride``: frame t is tracked from frame t − stride (the point's position there, the
+      initial guess extrapolated from t − 1 and t − 2) instead of from t − 1, so a track is a chain of
+      T / stride long steps rather than T short ones; the forward–backward check runs on that step.
+
+    Measured on the metaworld door (ground-truth depth used only to score), tracks on the moving part at
+    frame 60 (window 9): median error 1.54 px plain, 0.69 px normalised (σ = 2), 0.54 px normalised with
+    stride 10 (90th percentile 4.9 / 4.4 / 3.5 px).
+
     Attributes:
         win_size: side of the square LK window, pixels.
         levels: pyramid levels including the full-resolution image (OpenCV ``maxLevel = levels − 1``).
@@ -128,6 +164,8 @@ class LucasKanadeTracker:
         max_iterations: LK iterations per pyramid level.
         epsilon: LK stopping threshold on the update, pixels.
         min_eig_threshold: OpenCV ``minEigThreshold``: rejects textureless windows.
+        normalise_sigma_px: σ of :func:`normalise_contrast` applied to every frame, pixels; None: raw grey.
+        keyframe_stride: frames per tracking step (1: frame to frame).
     """
 
     win_size: int = 15
@@ -137,20 +175,31 @@ class LucasKanadeTracker:
     max_iterations: int = 30
     epsilon: float = 0.01
     min_eig_threshold: float = 1e-4
+    normalise_sigma_px: float | None = None
+    keyframe_stride: int = 1
 
-    def _flow(self, gray_a: np.ndarray, gray_b: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _flow(
+        self, gray_a: np.ndarray, gray_b: np.ndarray, points: np.ndarray, guess: np.ndarray | None = None
+    ) -> tuple[np.ndarray, ...]:
         import cv2
 
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.max_iterations, self.epsilon)
+        start = points.astype(np.float32).reshape(-1, 1, 2)
+        initial = None if guess is None else guess.astype(np.float32).reshape(-1, 1, 2)
         moved, status, error = cv2.calcOpticalFlowPyrLK(
-            gray_a, gray_b, points.astype(np.float32).reshape(-1, 1, 2), None,
-            winSize=(self.win_size, self.win_size), maxLevel=max(self.levels - 1, 0), criteria=criteria,
-            minEigThreshold=self.min_eig_threshold,
+            gray_a, gray_b, start, initial, winSize=(self.win_size, self.win_size),
+            maxLevel=max(self.levels - 1, 0), criteria=criteria, minEigThreshold=self.min_eig_threshold,
+            flags=0 if guess is None else cv2.OPTFLOW_USE_INITIAL_FLOW,
         )  # fmt: skip
         return moved.reshape(-1, 2).astype(np.float64), status.reshape(-1).astype(bool), error.reshape(-1)
 
+    def prepare(self, frame: np.ndarray) -> np.ndarray:
+        """The image the tracker works on: grey, contrast-normalised when ``normalise_sigma_px`` is set."""
+        gray = to_gray(frame)
+        return gray if self.normalise_sigma_px is None else normalise_contrast(gray, self.normalise_sigma_px)
+
     def step(
-        self, gray_a: np.ndarray, gray_b: np.ndarray, points: np.ndarray
+        self, gray_a: np.ndarray, gray_b: np.ndarray, points: np.ndarray, guess: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Track points one step, from image ``gray_a`` to image ``gray_b``.
 
@@ -158,6 +207,7 @@ class LucasKanadeTracker:
             gray_a: (H, W) uint8 image the points lie in.
             gray_b: (H, W) uint8 next image (in tracking order).
             points: (N, 2) float pixel coordinates in ``gray_a``.
+            guess: (N, 2) initial positions in ``gray_b`` (non-finite rows: start from ``points``), or None.
 
         Returns:
             (N, 2) float64 positions in ``gray_b`` and (N,) bool: the step passed every check.
@@ -168,8 +218,11 @@ class LucasKanadeTracker:
         height, width = gray_a.shape
         start_ok = _inside_image(points, width, height)
         safe = np.where(start_ok[:, None], points, 0.0)  # OpenCV must not see NaNs
-        forward, ok_f, error = self._flow(gray_a, gray_b, safe)
-        backward, ok_b, _ = self._flow(gray_b, gray_a, forward)
+        if guess is not None:
+            guess = np.asarray(guess, dtype=np.float64).reshape(-1, 2)
+            guess = np.where(_inside_image(guess, width, height)[:, None], guess, safe)
+        forward, ok_f, error = self._flow(gray_a, gray_b, safe, guess)
+        backward, ok_b, _ = self._flow(gray_b, gray_a, forward, None if guess is None else safe)
         round_trip = np.linalg.norm(backward - safe, axis=1)
         ok = start_ok & ok_f & ok_b & (round_trip <= self.fb_threshold_px)
         ok &= _inside_image(forward, width, height)
@@ -186,22 +239,29 @@ class LucasKanadeTracker:
         from the step that lost it on. Points outside the image at ``t_src`` are invisible throughout.
         """
         points = _check_query(video, points, t_src, t_tgt)
+        if self.keyframe_stride < 1:
+            raise ValidationError(f"LucasKanadeTracker: keyframe_stride {self.keyframe_stride} < 1")
         frames = frame_range(int(t_src), int(t_tgt))
         height, width = video.shape[1:3]
         tracks = np.empty((len(frames), len(points), 2))
         visible = np.zeros((len(frames), len(points)), dtype=bool)
         visible[0] = _inside_image(points, width, height)
         tracks[0] = np.where(visible[0][:, None], points, 0.0)
-        gray_prev = to_gray(video[frames[0]])
+        images = {0: self.prepare(video[frames[0]])}
         for i in range(1, len(frames)):
-            gray_next = to_gray(video[frames[i]])
+            images[i] = self.prepare(video[frames[i]])
             tracks[i] = tracks[i - 1]
             alive = np.flatnonzero(visible[i - 1])
             if len(alive):
-                moved, ok = self.step(gray_prev, gray_next, tracks[i - 1, alive])
+                source = max(0, i - self.keyframe_stride)
+                guess = None
+                if source < i - 1:  # a long step: start from the last position, extrapolated once
+                    previous = tracks[max(i - 2, 0), alive]
+                    guess = 2 * tracks[i - 1, alive] - previous
+                moved, ok = self.step(images[source], images[i], tracks[source, alive], guess)
                 tracks[i, alive[ok]] = moved[ok]
                 visible[i, alive[ok]] = True
-            gray_prev = gray_next
+            images.pop(i - self.keyframe_stride, None)  # keep only the frames later steps start from
         return tracks, visible
 
 
