@@ -89,3 +89,14 @@ def test_pixel_gaussians_lie_on_the_surface_with_the_pixel_colours() -> None:
     np.testing.assert_allclose(distances[np.arange(len(cloud)), cloud.point_index], distances.min(axis=1))
     both = concatenate_clouds(cloud, cloud)
     assert len(both) == 2 * len(cloud) and both.point_index.shape == (2 * len(cloud),)
+
+
+def test_pixel_stride_caps_the_gaussian_count() -> None:
+    from arthoi_bench.methods.arthoi.method import pixel_stride
+
+    assert pixel_stride(4409, 4000) == 2 and pixel_stride(3999, 4000) == 1
+    assert pixel_stride(9203, 4000) == 2 and pixel_stride(16001, 4000) == 3
+    assert pixel_stride(10**6, 0) == 1  # no cap
+    for n in (1, 4001, 9203, 123456):
+        s = pixel_stride(n, 4000)
+        assert n / s**2 <= 4000 and (s == 1 or n / (s - 1) ** 2 > 4000)

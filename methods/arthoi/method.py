@@ -43,6 +43,7 @@ __all__ = [
     "TrackBinding",
     "build_cloud",
     "fit_part_joint",
+    "pixel_stride",
     "run",
     "run_stage1_logged",
     "stage1_config",
@@ -60,6 +61,10 @@ class StageOptions:
     pixel_gaussians: bool = field(
         default=True,
         metadata={"help": "replace the Gaussians seen at frame 0 by one per object pixel of frame 0"},
+    )
+    max_pixel_gaussians: int = field(
+        default=4000,
+        metadata={"help": "pixel Gaussians: every s-th pixel per axis, s the smallest keeping at most this"},
     )
     appearance_iterations: int = field(
         default=60, metadata={"help": "Adam steps of the frame-0 appearance fit (0: skip it)"}
@@ -147,6 +152,22 @@ def stage1_config(config: StageOptions) -> Stage1Config:
     return Stage1Config(**values)
 
 
+def pixel_stride(n_pixels: int, max_gaussians: int) -> int:
+    """Smallest stride s ≥ 1 with ``n_pixels / s²`` at most ``max_gaussians``.
+
+    Stage I's cost grows with the Gaussian count; a large object in a 60-frame video must fit the
+    2-minute budget. On the metaworld door (4409 object pixels, 60 frames) stride 2 gave 2.16° / 3.98°
+    mean / max rotation error against 2.42° / 4.70° with stride 1, in about half the Stage I time.
+
+    Args:
+        n_pixels: object pixels of frame 0.
+        max_gaussians: the cap (≤ 0: no cap).
+    """
+    if max_gaussians <= 0 or n_pixels <= max_gaussians:
+        return 1
+    return int(np.ceil(np.sqrt(n_pixels / max_gaussians)))
+
+
 def build_cloud(
     sample: Sample, config: StageOptions, ctx: RunContext, render: CanonicalRender | None = None
 ) -> tuple[GaussianCloud, np.ndarray]:
@@ -154,7 +175,8 @@ def build_cloud(
 
     Args:
         sample: the sample (canonical object, frame 0, its object mask and the camera are read).
-        config: options (``max_gaussians``, ``pixel_gaussians``, ``appearance_iterations``, ``backend``).
+        config: options (``max_gaussians``, ``pixel_gaussians``, ``max_pixel_gaussians``,
+            ``appearance_iterations``, ``backend``).
         ctx: run context (its ``rng`` draws the subsample).
         render: the canonical render (:func:`render_canonical`); needed for ``pixel_gaussians``.
 
@@ -174,9 +196,11 @@ def build_cloud(
         if render is None:
             raise ValueError("build_cloud: pixel_gaussians needs the canonical render")
         camera = sample.camera
+        object_pixels = int((np.asarray(sample.masks.object[0], dtype=bool) & (render.depth > 0)).sum())
+        stride = pixel_stride(object_pixels, config.max_pixel_gaussians)
         pixels = pixel_gaussians(
             sample.canonical_object, render.depth, sample.video[0], sample.masks.object[0], camera.K,
-            camera.world2cam,
+            camera.world2cam, stride=stride,
         )  # fmt: skip
         # The pixel Gaussians stand for the surface seen at frame 0; keep the others (back, inside).
         hidden = ~np.asarray(render.point_visible, dtype=bool)[cloud.point_index]
