@@ -337,3 +337,54 @@ def test_change_veto_removes_static_pixels_only(cabinet):
     static_part = cabinet.ground_truth.part_masks[0] == 1  # label 1 + k: the base
     if vetoed.any():
         assert static_part[vetoed].mean() >= 0.8, static_part[vetoed].mean()
+
+
+def test_motion_groups_splits_two_homographies_and_keeps_one():
+    from arthoi_bench.methods.arthoi.flow_segmentation import motion_groups
+
+    rng = np.random.default_rng(0)
+    left = rng.uniform([5, 5], [30, 40], size=(60, 2))
+    right = rng.uniform([35, 5], [60, 40], size=(50, 2))
+    # Two different motions, sideways and downwards (not one homography: opposite sideways shifts would
+    # be, as a scaling about the middle).
+    shift_left = left + [-6.0, 0.5] + 0.02 * (left - 20)
+    shift_right = right + [0.5, 7.0] - 0.03 * (right - 45)
+    src = np.concatenate([left, right])
+    dst = np.concatenate([shift_left, shift_right]) + rng.normal(0, 0.3, size=(110, 2))
+    groups = motion_groups(src, dst)
+    assert sorted(np.bincount(groups)[1:].tolist()) == [50, 60]
+    assert len(set(groups[:60])) == 1 and len(set(groups[60:])) == 1 and groups[0] != groups[-1]
+    # One motion with noisy tracks (a tenth of them off by 2-4 px) stays one group.
+    one = np.concatenate([shift_left, left + [-6.0, 0.5] + 0.02 * (left - 20)])
+    noisy = one + rng.normal(0, 0.5, size=one.shape)
+    noisy[::10] += rng.uniform(2, 4, size=(12, 2))
+    assert (motion_groups(np.concatenate([left, left]), noisy) == 1).all()
+    assert (motion_groups(src[:5], dst[:5]) == 1).all()  # too few tracks
+    assert (motion_groups(src, dst, max_groups=1) == 1).all()
+    with pytest.raises(ValidationError, match="differ"):
+        motion_groups(src, dst[:-1])
+
+
+def test_segment_parts_finds_both_doors_of_a_two_door_cabinet(tmp_path_factory):
+    # The default video size: at 128 x 96 the second door's Lucas-Kanade tracks were too noisy (5.5 px
+    # from the best homography) for a second motion group, and one part was found.
+    from arthoi_bench.datasets.synth_artic import SyntheticSet
+    from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set
+
+    root = tmp_path_factory.mktemp("synth-two-door")
+    config = SynthConfig(
+        width=192, height=144, min_frames=40, max_frames=40, n_points=6000, supersample=1,
+        assets=("proc-two_door_cabinet",),
+    )  # fmt: skip
+    generate_set(root, 6, config=config, show_progress=False, workers=1)
+    dataset = SyntheticSet(root, 6)
+    sample = dataset.get(dataset.ids()[0])
+    result = segment_parts(sample.for_method())
+    assert result.n_moving_parts == 2, np.bincount(result.diagnostics["track_group"])
+    truth = sample.ground_truth.point_part_labels
+    for gt_part in (1, 2):
+        gt = truth == gt_part
+        ious = [(gt & (result.parts == k)).sum() / (gt | (result.parts == k)).sum() for k in (1, 2)]
+        assert max(ious) >= 0.4, (gt_part, ious)
+    assert len(result.part_masks) == 2 and not (result.part_masks[0] & result.part_masks[1]).any()
+    np.testing.assert_array_equal(result.point_is_dynamic, result.parts > 0)

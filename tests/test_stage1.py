@@ -266,3 +266,81 @@ def test_colour_gain_absorbs_shading_of_the_turning_part(door_scene) -> None:  #
     np.testing.assert_allclose(gain[0], 1.0)
     assert np.all(np.abs(gain[-1] - 0.8) < 0.1), gain[-1]
     assert _errors_deg(result.part_transforms, gt).max() < 3.0
+
+
+def test_stage1_parts_recovers_two_doors_turning_apart() -> None:
+    from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
+
+    rng = np.random.default_rng(5)
+    spacing = 0.025
+    slabs = [
+        _slab(-0.75, -0.25, spacing, rng),
+        _slab(-0.25, 0.25, spacing, rng),
+        _slab(0.25, 0.75, spacing, rng),
+    ]
+    means = np.concatenate([pts for pts, _ in slabs])
+    part = np.concatenate(
+        [np.full(len(slabs[0][0]), 1), np.zeros(len(slabs[1][0]), int), np.full(len(slabs[2][0]), 2)]
+    )
+    n = len(means)
+    cloud = GaussianCloud(
+        means=means, quats=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        scales=np.tile([0.6 * spacing, 0.6 * spacing, 0.002], (n, 1)), opacities=np.full(n, 0.95),
+        colors=np.concatenate([col for _, col in slabs]), point_index=np.arange(n),
+    )  # fmt: skip
+    fx = 45.0
+    K = np.array([[fx, 0.0, (WIDTH - 1) / 2], [0.0, fx, (HEIGHT - 1) / 2], [0.0, 0.0, 1.0]])
+    world2cam = look_at(eye=(-0.3, -0.5, 0.5), target=(0.0, 0.0, 2.0), up=(0.0, -1.0, 0.0))
+    camera = Camera(K=K, world2cam=world2cam, width=WIDTH, height=HEIGHT)
+    n_frames = 6
+    angles = np.radians(np.linspace(0.0, 25.0, n_frames))
+    # The left door turns about its right edge, the right door the other way about its left edge.
+    gt = np.stack([
+        [revolute_transform(HINGE_AXIS, np.array([-0.25, 0.0, 2.0]), -a) for a in angles],
+        [revolute_transform(HINGE_AXIS, np.array([0.25, 0.0, 2.0]), a) for a in angles],
+    ])  # fmt: skip
+    tensors = {k: torch.as_tensor(getattr(cloud, k), dtype=torch.float32) for k in ("means", "quats")}
+    video, masks, tracks = [], [], []
+    track_gaussians = np.flatnonzero(part > 0)[::7]
+    for t in range(n_frames):
+        m, q = tensors["means"], tensors["quats"]
+        world = means[track_gaussians].copy()
+        for k in (1, 2):
+            pose = gt[k - 1, t]
+            m, q = transform_gaussians(
+                m, q, torch.as_tensor(pose, dtype=torch.float32), torch.as_tensor(part == k)
+            )
+            on_k = part[track_gaussians] == k
+            world[on_k] = world[on_k] @ pose[:3, :3].T + pose[:3, 3]
+        appearance = [
+            torch.as_tensor(getattr(cloud, k), dtype=torch.float32) for k in ("scales", "opacities", "colors")
+        ]
+        out = rasterize(m, q, *appearance, torch.as_tensor(world2cam), torch.as_tensor(K), WIDTH, HEIGHT)
+        video.append(np.clip(out.rgb.numpy() * 255 + 0.5, 0, 255).astype(np.uint8))
+        masks.append(out.alpha.numpy() > 0.5)
+        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
+        tracks.append(
+            np.column_stack([fx * cam[:, 0] / cam[:, 2] + K[0, 2], fx * cam[:, 1] / cam[:, 2] + K[1, 2]])
+        )
+    sample = SimpleNamespace(
+        video=np.stack(video), masks=SimpleNamespace(object=np.stack(masks)), camera=camera
+    )
+    results = run_stage1_parts(sample, cloud, part, np.stack(tracks), track_gaussians, None, Stage1Config())
+    assert len(results) == 2
+    for k, result in enumerate(results):
+        errors = _errors_deg(result.part_transforms, gt[k])
+        assert errors.max() < 2.0, (k, errors)
+    # One part: the same as run_stage1.
+    single = run_stage1(
+        sample, cloud, part == 1, np.stack(tracks), track_gaussians, None, Stage1Config(iterations=5)
+    )
+    (again,) = run_stage1_parts(
+        sample,
+        cloud,
+        (part == 1).astype(int),
+        np.stack(tracks),
+        track_gaussians,
+        None,
+        Stage1Config(iterations=5),
+    )
+    np.testing.assert_allclose(single.part_transforms, again.part_transforms)

@@ -563,6 +563,123 @@ def unchanged_pixels(
     return unchanged.astype(bool)
 
 
+# ------------------------------------------------------------------------------ 8c. motion groups
+def motion_groups(
+    src: np.ndarray,
+    dst: np.ndarray,
+    max_groups: int = 3,
+    inlier_px: float = 3.0,
+    min_fraction: float = 0.15,
+    min_tracks: int = 12,
+    distinct_factor: float = 2.0,
+    seed: int = 0,
+) -> np.ndarray:
+    """Split moving tracks into rigid motion groups, one per moving part (beyond the paper).
+
+    The image motion of a rigid planar part between two frames is a homography (exactly for a plane,
+    nearly for a thin panel), so the groups are found by sequential RANSAC: the homography with the most
+    inliers (within ``inlier_px``) takes its inliers; the rest is searched again; a further group needs
+    at least ``min_fraction`` of the moving tracks and ``min_tracks`` tracks. The groups are then
+    refined (each track to the homography that predicts it best, each homography refitted to its
+    tracks, five times); k groups are kept only if their mean residual (truncated at 4 · inlier_px) is
+    ``distinct_factor`` times below that of k − 1 (k = 1: one homography for all tracks) — a homography
+    is flexible enough to absorb part of a second motion, and noisy tracks of a single part leave RANSAC
+    groups that explain little more than one.
+    Tracks no group predicts within ``3 · inlier_px`` join the largest group.
+
+    Args:
+        src: (N, 2) positions of the moving tracks in the source frame, pixels.
+        dst: (N, 2) positions in the target frame.
+        max_groups: at most this many groups.
+        inlier_px: RANSAC inlier distance, pixels.
+        min_fraction: smallest share of the tracks a second or later group needs.
+        min_tracks: smallest track count of a second or later group.
+        distinct_factor: how many times smaller the residual score of k groups must be than of k − 1.
+        seed: OpenCV's RNG seed for RANSAC (deterministic).
+
+    Returns:
+        (N,) int group per track, 1 … K (1: the largest), K ≥ 1; all ones when N < 8.
+    """
+    import cv2
+
+    src = np.asarray(src, dtype=np.float64).reshape(-1, 2)
+    dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
+    if src.shape != dst.shape:
+        raise ValidationError(f"motion_groups: src {src.shape} and dst {dst.shape} differ")
+    n = len(src)
+    groups = np.ones(n, dtype=np.int64)
+    if n < 8 or max_groups <= 1:
+        return groups
+
+    def fit(indices: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        if len(indices) < 4:
+            return None, np.zeros(len(indices), dtype=bool)
+        cv2.setRNGSeed(int(seed))
+        homography, inliers = cv2.findHomography(
+            src[indices], dst[indices], cv2.RANSAC, inlier_px, maxIters=2000, confidence=0.999
+        )
+        if homography is None:
+            return None, np.zeros(len(indices), dtype=bool)
+        return homography, inliers.reshape(-1).astype(bool)
+
+    def residuals(homography: np.ndarray) -> np.ndarray:
+        mapped = cv2.perspectiveTransform(src.reshape(-1, 1, 2), homography).reshape(-1, 2)
+        return np.linalg.norm(mapped - dst, axis=1)
+
+    homographies: list[np.ndarray] = []
+    remaining = np.arange(n)
+    while len(homographies) < max_groups and len(remaining) >= 4:
+        homography, inliers = fit(remaining)
+        count = int(inliers.sum())
+        if homography is None or (homographies and (count < min_tracks or count < min_fraction * n)):
+            break
+        homographies.append(homography)
+        remaining = remaining[~inliers]
+    if len(homographies) <= 1:
+        return groups
+    def refine(candidates: list[np.ndarray]) -> np.ndarray:
+        """(N, k) residuals after alternating assignment and refitting, five times."""
+        for _ in range(5):
+            groups = np.argmin(np.stack([residuals(h) for h in candidates], axis=1), axis=1)
+            refitted = []
+            for k, homography in enumerate(candidates):
+                members = np.flatnonzero(groups == k)
+                fitted = cv2.findHomography(src[members], dst[members], 0)[0] if len(members) >= 4 else None
+                refitted.append(fitted if fitted is not None else homography)
+            candidates = refitted
+        return np.stack([residuals(h) for h in candidates], axis=1)
+
+    # Model selection: k groups only if they explain the motion distinct_factor times better than k − 1
+    # (noisy tracks of one part leave RANSAC groups that explain little more).
+    def score(errors: np.ndarray) -> float:
+        """Mean residual truncated at 4 · inlier_px: a median would ignore a minority group's misfit."""
+        return float(np.minimum(errors.min(axis=1), 4 * inlier_px).mean())
+
+    single = fit(np.arange(n))[0]
+    best = residuals(single)[:, None] if single is not None else np.full((n, 1), np.inf)
+    for k in range(2, len(homographies) + 1):
+        errors = refine(homographies[:k])
+        if score(errors) * distinct_factor > score(best):
+            break
+        best = errors
+    if best.shape[1] == 1:
+        return groups
+    errors = best
+    groups = np.argmin(errors, axis=1) + 1
+    groups[errors.min(axis=1) > 3 * inlier_px] = 1
+    # Renumber by size (1: the largest) and drop groups that ended up too small.
+    sizes = np.bincount(groups, minlength=len(homographies) + 1)[1:]
+    order = np.argsort(-sizes, kind="stable")
+    renumber = np.zeros(len(homographies) + 1, dtype=np.int64)
+    for rank, group in enumerate(order):
+        keep = sizes[group] >= min_tracks and (rank == 0 or sizes[group] >= min_fraction * n)
+        renumber[group + 1] = rank + 1 if keep else 1
+    groups = renumber[groups]
+    # Close the numbering gaps left by dropped groups.
+    _, groups = np.unique(groups, return_inverse=True)
+    return groups.astype(np.int64) + 1
+
+
 # ------------------------------------------------------------------------------------ 9. the chain
 @dataclass(frozen=True)
 class FlowSegmentationConfig:
@@ -599,6 +716,8 @@ class FlowSegmentationConfig:
             similarly textured static surfaces).
         change_threshold: grey-level change of :func:`unchanged_pixels`.
         change_min_frames: frames a pixel must change in (:func:`unchanged_pixels`).
+        max_parts: at most this many moving parts (:func:`motion_groups`; 1: the paper's single part).
+        group_inlier_px: RANSAC inlier distance of :func:`motion_groups`, pixels.
         seed: seeds point sampling and k-means.
     """
 
@@ -624,6 +743,8 @@ class FlowSegmentationConfig:
     change_veto: bool = True
     change_threshold: float = 8.0
     change_min_frames: int = 3
+    max_parts: int = 3
+    group_inlier_px: float = 3.0
     seed: int = 0
 
 
@@ -638,8 +759,11 @@ class SegmentationResult:
         t_src: source frame.
         t_tgt: target frame.
         binding_pairs: (E, 2) int (dynamic point, static point) indices into the canonical points.
-        dynamic_mask: (H, W) bool segmenter output on the canonical render.
+        dynamic_mask: (H, W) bool segmenter output on the canonical render (all moving parts).
         diagnostics: counts and intermediate arrays (see :func:`segment_parts`).
+        point_part: (P,) int part of each canonical point: 0 static, 1 … K the moving parts (None:
+            ``point_is_dynamic`` as 0 / 1).
+        part_masks: K (H, W) bool masks, one per moving part (None: ``[dynamic_mask]``).
     """
 
     point_is_dynamic: np.ndarray
@@ -650,6 +774,20 @@ class SegmentationResult:
     binding_pairs: np.ndarray
     dynamic_mask: np.ndarray
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    point_part: np.ndarray | None = None
+    part_masks: tuple[np.ndarray, ...] | None = None
+
+    @property
+    def parts(self) -> np.ndarray:
+        """(P,) int part per canonical point (0 static, 1 … K moving)."""
+        if self.point_part is not None:
+            return self.point_part
+        return np.asarray(self.point_is_dynamic, dtype=np.int64)
+
+    @property
+    def n_moving_parts(self) -> int:
+        """K, the number of moving parts found (0 when nothing moves)."""
+        return int(self.parts.max()) if len(self.parts) else 0
 
 
 def map_tracks_to_gaussians(
@@ -718,13 +856,55 @@ def segment_parts(
     usable = known0 & (labels != AMBIGUOUS)
     pos, neg = kmeans_prompts(points0[usable], labels[usable], config.n_pos, config.n_neg, rng)
 
+    # Moving parts: rigid motion groups of the dynamic tracks (one group: the paper's single part).
+    track_group = np.zeros(len(points), dtype=np.int64)
+    grouped = usable & (labels == DYNAMIC) & visible[0] & visible[-1]
+    track_group[grouped] = motion_groups(
+        tracks[0][grouped], tracks[-1][grouped], config.max_parts, config.group_inlier_px, seed=config.seed
+    )
+    n_parts = max(int(track_group.max()), 1)
+
     render = render_canonical(sample, supersample=config.render_supersample)
     segment_with_info = getattr(segmenter, "segment_with_info", None)
-    if segment_with_info is not None:
-        dynamic_mask, segmenter_path = segment_with_info(render.image, pos, neg, render.mask)
+
+    def run_segmenter(positive: np.ndarray, negative: np.ndarray) -> tuple[np.ndarray, str]:
+        if segment_with_info is not None:
+            mask, path = segment_with_info(render.image, positive, negative, render.mask)
+        else:
+            mask, path = segmenter.segment(render.image, positive, negative, render.mask), "segment"
+        return np.asarray(mask, dtype=bool) & render.mask, path
+
+    if n_parts == 1:
+        dynamic_mask, segmenter_path = run_segmenter(pos, neg)
+        part_masks = [dynamic_mask]
     else:
-        dynamic_mask, segmenter_path = segmenter.segment(render.image, pos, neg, render.mask), "segment"
-    dynamic_mask = np.asarray(dynamic_mask, dtype=bool) & render.mask
+        # One segmenter call per part: its tracks' clusters are the positives, the static clusters and
+        # the other parts' clusters the negatives; a pixel claimed twice goes to the nearer part's tracks.
+        group_prompts = [
+            _cluster_centres(points0[grouped & (track_group == k)], config.n_pos, rng)
+            for k in range(1, n_parts + 1)
+        ]
+        part_masks, paths = [], []
+        for k in range(n_parts):
+            others = [group_prompts[j] for j in range(n_parts) if j != k]
+            mask, path = run_segmenter(group_prompts[k], np.concatenate([neg, *others]))
+            part_masks.append(mask)
+            paths.append(path)
+        segmenter_path = "+".join(paths)
+        pos = np.concatenate(group_prompts)
+        claimed = np.stack(part_masks).sum(axis=0) > 1
+        if claimed.any():
+            from scipy.spatial import cKDTree
+
+            rows, cols = np.nonzero(claimed)
+            pixels = np.column_stack([cols, rows]).astype(np.float64)
+            distances = np.stack([
+                cKDTree(points0[grouped & (track_group == k)]).query(pixels)[0] for k in range(1, n_parts + 1)
+            ], axis=1)  # fmt: skip
+            owner = np.argmin(distances, axis=1)
+            for k in range(n_parts):
+                part_masks[k][rows, cols] = owner == k
+        dynamic_mask = np.any(part_masks, axis=0)
     n_vetoed = 0
     if config.change_veto:
         unchanged = unchanged_pixels(
@@ -732,14 +912,23 @@ def segment_parts(
         )
         n_vetoed = int((dynamic_mask & unchanged).sum())
         dynamic_mask &= ~unchanged
+        part_masks = [mask & ~unchanged for mask in part_masks]
 
     means = canonical.points.astype(np.float64)
     radii = config.splat_scale * local_spacing(means)
-    s_dynamic, s_static = backproject_mask(
-        dynamic_mask, means, radii, np.ones(len(means)), camera, region=render.mask, k=config.splat_k
-    )
+
+    def splat(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return backproject_mask(
+            mask, means, radii, np.ones(len(means)), camera, region=render.mask, k=config.splat_k
+        )
+
+    s_dynamic, s_static = splat(dynamic_mask)
     seen = (s_dynamic + s_static) >= config.min_seen_weight
     is_dynamic = seen & (s_dynamic > s_static)
+    point_part = is_dynamic.astype(np.int64)
+    if n_parts > 1:
+        s_parts = np.stack([splat(mask)[0] for mask in part_masks], axis=1)  # (P, K)
+        point_part = np.where(is_dynamic, np.argmax(s_parts, axis=1) + 1, 0)
     if config.fill_unseen and seen.any() and not seen.all():
         from scipy.spatial import cKDTree
 
@@ -747,8 +936,26 @@ def segment_parts(
         distance, nearest = cKDTree(means[seen]).query(means[~seen], distance_upper_bound=reach)
         near = np.isfinite(distance)
         unseen = np.flatnonzero(~seen)
-        is_dynamic[unseen[near]] = is_dynamic[np.flatnonzero(seen)[nearest[near]]]
+        point_part[unseen[near]] = point_part[np.flatnonzero(seen)[nearest[near]]]
+        is_dynamic = point_part > 0
     refined = refine_connectivity(means, is_dynamic, k=config.refine_k)
+    point_part = np.where(refined, point_part, 0)
+    newly_dynamic = refined & (point_part == 0)
+    if newly_dynamic.any():  # moved to the dynamic set by the connectivity step: the nearest part's label
+        from scipy.spatial import cKDTree
+
+        labelled = np.flatnonzero(point_part > 0)
+        if len(labelled):
+            _, nearest = cKDTree(means[labelled]).query(means[newly_dynamic])
+            point_part[newly_dynamic] = point_part[labelled[nearest]]
+        else:
+            point_part[newly_dynamic] = 1
+    if n_parts > 1:  # renumber so parts are 1 … K' without gaps (a part can lose all its points)
+        present = np.unique(point_part[point_part > 0])
+        remap = np.zeros(n_parts + 1, dtype=np.int64)
+        remap[present] = np.arange(1, len(present) + 1)
+        point_part = remap[point_part]
+        part_masks = [part_masks[k - 1] for k in present]
 
     uv_means, _ = project_points(means, camera.K, camera.world2cam)
     point_to_gaussian = map_tracks_to_gaussians(
@@ -772,6 +979,8 @@ def segment_parts(
         "render": render,
         "segmenter_path": segmenter_path,
         "n_vetoed_pixels": n_vetoed,
+        "n_track_groups": n_parts,
+        "track_group": track_group,
     }
     return SegmentationResult(
         point_is_dynamic=refined,
@@ -782,4 +991,6 @@ def segment_parts(
         binding_pairs=pairs,
         dynamic_mask=dynamic_mask,
         diagnostics=diagnostics,
+        point_part=point_part,
+        part_masks=tuple(part_masks),
     )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -252,19 +253,19 @@ def track_object(
 def run_stage1_logged(
     sample: Sample,
     cloud: GaussianCloud,
-    is_dynamic: np.ndarray,
+    part_of_gaussian: np.ndarray,
     binding: TrackBinding,
     pairs: np.ndarray | None,
     config: StageOptions,
     ctx: RunContext,
     label: str,
-) -> Stage1Result:
-    """:func:`run_stage1` with the context's progress bar advanced once per frame.
+) -> list[Stage1Result]:
+    """:func:`run_stage1_parts` with the context's progress bar advanced once per frame.
 
     Args:
         sample: the sample.
         cloud: canonical Gaussians.
-        is_dynamic: (N,) bool moving Gaussians.
+        part_of_gaussian: (N,) int part per Gaussian (0 static, 1 … K moving); a bool array is one part.
         binding: tracks and their Gaussians.
         pairs: (E, 2) Gaussian binding pairs or None.
         config: options.
@@ -272,22 +273,23 @@ def run_stage1_logged(
         label: progress-bar description.
 
     Returns:
-        The Stage I result.
+        One Stage I result per moving part.
     """
-    from arthoi_bench.methods.arthoi.stage1 import run_stage1
+    from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
 
     bar = ctx.track(range(1, sample.n_frames), label, total=sample.n_frames - 1)
 
     def progress(t: int, n_frames: int, seconds: float) -> None:
         next(bar, None)
 
-    result = run_stage1(
-        sample, cloud, is_dynamic, binding.tracks if binding.n_tracked else None,
+    parts = np.asarray(part_of_gaussian).astype(np.int64)
+    results = run_stage1_parts(
+        sample, cloud, parts, binding.tracks if binding.n_tracked else None,
         binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
     )  # fmt: skip
     for _ in bar:  # close the bar
         pass
-    return result
+    return results
 
 
 def write_outputs(
@@ -296,7 +298,7 @@ def write_outputs(
     is_dynamic: np.ndarray,
     part_of_gaussian: np.ndarray,
     part_transforms: np.ndarray,
-    stage1: Stage1Result,
+    stage1: Sequence[Stage1Result],
     config: StageOptions,
     ctx: RunContext,
 ) -> dict[str, str]:
@@ -305,10 +307,10 @@ def write_outputs(
     Args:
         sample: the sample (video, camera, fps).
         cloud: canonical Gaussians.
-        is_dynamic: (N,) bool Gaussians of the moving part (the PLY's ``part``).
+        is_dynamic: (N,) bool or int part of each Gaussian (the PLY's ``part``).
         part_of_gaussian: (N,) index into ``part_transforms`` of each Gaussian.
         part_transforms: (K, T, 4, 4) the result's transforms.
-        stage1: Stage I result (loss curves, iterations).
+        stage1: Stage I results, one per moving part (the plot shows their summed losses).
         config: options (``write_outputs``, ``backend``).
         ctx: run context; without an ``artifacts`` folder nothing is written.
 
@@ -328,11 +330,19 @@ def write_outputs(
             sample.fps, backend=config.backend,
         ),  # fmt: skip
         "stage1_loss_png": write_loss_plot(
-            folder / "stage1_loss.png", stage1.loss_curves, np.asarray(stage1.timings["iterations"]),
+            folder / "stage1_loss.png", summed_loss_curves(stage1),
+            np.max([np.asarray(r.timings["iterations"]) for r in stage1], axis=0),
             f"Stage I losses, {sample.id}",
         ),  # fmt: skip
     }
     return {name: path.name for name, path in written.items()}
+
+
+def summed_loss_curves(results: Sequence[Stage1Result]) -> np.ndarray:
+    """(T, iterations) loss per frame and iteration summed over the parts (NaN where none ran)."""
+    stacked = np.stack([r.loss_curves for r in results])
+    total = np.nansum(stacked, axis=0)
+    return np.where(np.isnan(stacked).all(axis=0), np.nan, total)
 
 
 def fit_part_joint(transforms: np.ndarray, points: np.ndarray, config: StageOptions) -> JointEstimate | None:
@@ -405,8 +415,10 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     tic = time.perf_counter()
     cloud, appearance_loss = build_cloud(sample, config, ctx, render)
     timings["gaussians"] = time.perf_counter() - tic
-    point_dynamic = np.asarray(segmentation.point_is_dynamic, dtype=bool)
-    is_dynamic = point_dynamic[cloud.point_index]
+    point_part = np.asarray(segmentation.parts, dtype=np.int64)
+    part_of_gaussian = point_part[cloud.point_index]
+    is_dynamic = part_of_gaussian > 0
+    n_parts = int(part_of_gaussian.max()) if len(part_of_gaussian) else 0
     diagnostics: dict[str, Any] = {
         "appearance_loss": appearance_loss,
         "pos_prompts": np.asarray(segmentation.pos_prompts, dtype=np.float64),
@@ -416,6 +428,7 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         "n_gaussians": len(cloud),
         "n_dynamic_gaussians": int(is_dynamic.sum()),
         "n_dynamic_tracks": int(segmentation.diagnostics.get("n_dynamic_tracks", 0)),
+        "n_moving_parts": n_parts,
     }
     if not is_dynamic.any() or is_dynamic.all():
         what = "no" if not is_dynamic.any() else "every"
@@ -437,33 +450,34 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
 
     tic = time.perf_counter()
     stage1 = run_stage1_logged(
-        sample, cloud, is_dynamic, binding, pairs if len(pairs) else None, config, ctx, "arthoi stage I"
+        sample, cloud, part_of_gaussian, binding, pairs if len(pairs) else None, config, ctx, "arthoi stage I"
     )
     timings["stage1"] = time.perf_counter() - tic
-    diagnostics["stage1_loss_curves"] = stage1.loss_curves
-    diagnostics["stage1_iterations"] = np.asarray(stage1.timings["iterations"])
+    diagnostics["stage1_loss_curves"] = summed_loss_curves(stage1)
+    diagnostics["stage1_iterations"] = np.sum([np.asarray(r.timings["iterations"]) for r in stage1], axis=0)
 
-    dynamic = stage1.part_transforms
-    transforms = np.stack([np.broadcast_to(np.eye(4), dynamic.shape), dynamic])
+    moving = [r.part_transforms for r in stage1]
+    transforms = np.stack([np.broadcast_to(np.eye(4), moving[0].shape), *moving])
     points = sample.canonical_object.points
-    joint = fit_part_joint(dynamic, points[point_dynamic], config)
+    joints = [fit_part_joint(moving[k - 1], points[point_part == k], config) for k in range(1, n_parts + 1)]
     tic = time.perf_counter()
     outputs = write_outputs(
-        sample, cloud, is_dynamic, is_dynamic.astype(np.int64), transforms, stage1, config, ctx
+        sample, cloud, part_of_gaussian, part_of_gaussian, transforms, stage1, config, ctx
     )
     if outputs:
         timings["outputs"] = time.perf_counter() - tic
         diagnostics["outputs"] = outputs
+    joint_names = ", ".join(j.joint_type if j is not None else "none" for j in joints)
     ctx.log(
-        f"arthoi: sample '{sample.id}': {int(is_dynamic.sum())}/{len(cloud)} dynamic Gaussians, "
-        f"{len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound tracks, "
-        f"joint {joint.joint_type if joint is not None else 'none'}, stage I {timings['stage1']:.1f} s"
+        f"arthoi: sample '{sample.id}': {n_parts} moving part(s), {int(is_dynamic.sum())}/{len(cloud)} "
+        f"dynamic Gaussians, {len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound "
+        f"tracks, joint(s) {joint_names}, stage I {timings['stage1']:.1f} s"
     )
     timings["total"] = time.perf_counter() - start
     return HOIResult(
         sample_id=sample.id, method=SPEC.name, ablation="full", n_frames=sample.n_frames, fps=sample.fps,
         object_motion=ObjectMotion(
-            part_transforms=transforms, point_labels=point_dynamic.astype(np.int64), joints=(None, joint)
+            part_transforms=transforms, point_labels=point_part, joints=(None, *joints)
         ),
         timings=timings, diagnostics=diagnostics,
     )  # fmt: skip

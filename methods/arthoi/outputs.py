@@ -4,7 +4,7 @@ Per sample, in the run's ``artifacts/<sample id>/`` folder (see :meth:`Context.a
 
 - ``gaussians.ply``: the canonical object Gaussians (binary little-endian PLY, opens in MeshLab /
   CloudCompare / Blender): ``x y z`` (metres, world = canonical frame 0), ``red green blue`` (the fitted
-  colours, uchar), ``part`` (uchar: 0 static, 1 dynamic) and ``opacity`` (float).
+  colours, uchar), ``part`` (uchar: 0 static, 1 … K the moving parts) and ``opacity`` (float).
 - ``overlay.mp4``: the input video with the reconstruction rendered over it (Gaussians at each frame's
   pose, dynamic part tinted orange, static part blue, 50 % blend) beside the plain input.
 - ``stage1_loss.png``: Stage I's final loss and iteration count per frame and the loss curves of a few
@@ -28,23 +28,23 @@ if TYPE_CHECKING:
 
 __all__ = ["PART_TINTS", "overlay_frames", "write_gaussians_ply", "write_loss_plot", "write_overlay_mp4"]
 
-#: RGB tints in [0, 1] of the static (0) and dynamic (1) Gaussians in the overlay video.
-PART_TINTS = np.array([[0.15, 0.45, 1.0], [1.0, 0.55, 0.0]])
+#: RGB tints in [0, 1] of the static (0) and moving (1, 2, …; the last repeats) Gaussians in the overlay.
+PART_TINTS = np.array([[0.15, 0.45, 1.0], [1.0, 0.55, 0.0], [0.2, 0.85, 0.3], [0.9, 0.2, 0.7]])
 
 
-def write_gaussians_ply(path: str | Path, cloud: GaussianCloud, is_dynamic: np.ndarray) -> Path:
+def write_gaussians_ply(path: str | Path, cloud: GaussianCloud, part: np.ndarray) -> Path:
     """Write the Gaussian centres with colour, part and opacity as a binary PLY point cloud.
 
     Args:
         path: output file (parent folders are created; written atomically).
         cloud: the canonical Gaussians (means in metres, colours in [0, 1]).
-        is_dynamic: (N,) bool part of each Gaussian.
+        part: (N,) part of each Gaussian: bool (moving or not) or int (0 static, 1 … K moving), < 256.
 
     Returns:
         The path written.
     """
     n = len(cloud.means)
-    dynamic = np.asarray(is_dynamic, dtype=bool).reshape(-1)
+    dynamic = np.asarray(part).astype(np.int64).reshape(-1)
     if len(dynamic) != n:
         raise ValueError(f"write_gaussians_ply: {n} Gaussians but {len(dynamic)} part labels")
     vertex = np.empty(
@@ -60,7 +60,7 @@ def write_gaussians_ply(path: str | Path, cloud: GaussianCloud, is_dynamic: np.n
     vertex["opacity"] = np.asarray(cloud.opacities, dtype=np.float64)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment arthoi-bench canonical object Gaussians\n"
-        "comment part: 0 static, 1 dynamic; units metres; frame: world at frame 0\n"
+        "comment part: 0 static, 1 ... K moving parts; units metres; frame: world at frame 0\n"
         f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
         "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar part\n"
         "property float opacity\nend_header\n"

@@ -528,38 +528,100 @@ def run_stage1(
         track_weights: (M, K) weights for ``track_gaussians``; None is uniform.
 
     Returns:
-        Per-frame transforms, loss curves and timings.
+        Per-frame transforms, loss curves and timings (:func:`run_stage1_parts` with one part).
     """
+    parts = np.asarray(is_dynamic, dtype=bool).astype(np.int64)
+    return run_stage1_parts(
+        sample, cloud, parts, tracks, track_gaussians, binding_pairs, config, progress, track_weights
+    )[0]
+
+
+def run_stage1_parts(
+    sample: Sample,
+    cloud: GaussianCloud | CloudTensors,
+    part_of_gaussian: np.ndarray,
+    tracks: np.ndarray | None,
+    track_gaussians: np.ndarray | None,
+    binding_pairs: np.ndarray | None,
+    config: Stage1Config | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+    track_weights: np.ndarray | None = None,
+) -> list[Stage1Result]:
+    """Stage I for K ≥ 1 moving parts (beyond the paper, whose T^d(t) is one part).
+
+    Per frame, each moving part k in turn is optimised by :func:`optimise_frame` exactly as a single
+    part, with the other moving parts rendered where they are: the parts already done at this frame at
+    their new pose, the others at their warm start (one block-coordinate sweep per frame). Each part has
+    its own warm starts, colour gain, tracks (those bound to its Gaussians) and binding pairs (those whose
+    dynamic end is on it). With K = 1 this is :func:`run_stage1`.
+
+    Args:
+        sample: reads ``video``, ``masks.object`` and ``camera``.
+        cloud: canonical object Gaussians.
+        part_of_gaussian: (N,) int, 0 for the static base, 1 … K for the moving parts.
+        tracks: (T, M, 2) tracked pixel positions or None.
+        track_gaussians: (M,) Gaussian each track follows (−1: none).
+        binding_pairs: (E, 2) (dynamic, static) Gaussian pairs of all parts, or None.
+        config: settings.
+        progress: called as ``progress(t, T, seconds)`` after each frame (all parts).
+        track_weights: (M, K') weights for ``track_gaussians`` of shape (M, K'); None is uniform.
+
+    Returns:
+        K :class:`Stage1Result`, part 1 first.
+    """
+    from arthoi_bench.render.gaussians import transform_gaussians
+
     config = config or Stage1Config()
     tensors = cloud if isinstance(cloud, CloudTensors) else CloudTensors.from_cloud(cloud)
-    dyn = torch.as_tensor(np.asarray(is_dynamic, dtype=bool))
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    n_parts = int(part.max()) if len(part) else 0
+    if n_parts < 1:
+        raise ValueError("run_stage1_parts: no Gaussian is on a moving part")
+    masks = [torch.as_tensor(part == k) for k in range(1, n_parts + 1)]
+    pairs_of = [None] * n_parts
+    if binding_pairs is not None and len(binding_pairs):
+        pairs = np.asarray(binding_pairs, dtype=np.int64)
+        pairs_of = [pairs[part[pairs[:, 0]] == k] for k in range(1, n_parts + 1)]
+        pairs_of = [p if len(p) else None for p in pairs_of]
     n_frames = int(sample.video.shape[0])
-    poses = [torch.eye(4, dtype=torch.float64)]
-    curves = np.full((n_frames, config.iterations), np.nan)
-    per_frame = np.zeros(n_frames)
-    iterations = np.zeros(n_frames, dtype=np.int64)
-    gain = torch.ones(3, dtype=torch.float64) if config.colour_gain else None
-    gains = np.ones((n_frames, 3))
+    poses = [[torch.eye(4, dtype=torch.float64)] for _ in range(n_parts)]
+    curves = np.full((n_parts, n_frames, config.iterations), np.nan)
+    per_frame = np.zeros((n_parts, n_frames))
+    iterations = np.zeros((n_parts, n_frames), dtype=np.int64)
+    gains = [torch.ones(3, dtype=torch.float64) if config.colour_gain else None for _ in range(n_parts)]
+    gain_history = np.ones((n_parts, n_frames, 3))
     begin = time.perf_counter()
     for t in range(1, n_frames):
         tic = time.perf_counter()
-        pose, history = optimise_frame(
-            t, tensors, dyn, sample.video[t], sample.masks.object[t],
-            None if tracks is None else tracks[t], track_gaussians, binding_pairs,
-            poses[-1], poses[-2] if len(poses) >= 2 else None, sample.camera, config, track_weights, gain,
-        )  # fmt: skip
-        if gain is not None:
-            gains[t] = gain.numpy()
-        poses.append(pose)
-        curves[t, : len(history)] = history
-        iterations[t] = len(history)
-        per_frame[t] = time.perf_counter() - tic
+        current = [warm_start(p[-1], p[-2] if len(p) >= 2 else None) for p in poses]
+        for k in range(n_parts):
+            means, quats = tensors.means, tensors.quats
+            for j in range(n_parts):  # the other moving parts where they are now
+                if j != k:
+                    means, quats = transform_gaussians(means, quats, current[j].to(means.dtype), masks[j])
+            view = CloudTensors(means, quats, tensors.scales, tensors.opacities, tensors.colors)
+            start = time.perf_counter()
+            pose, history = optimise_frame(
+                t, view, masks[k], sample.video[t], sample.masks.object[t],
+                None if tracks is None else tracks[t], track_gaussians, pairs_of[k], poses[k][-1],
+                poses[k][-2] if len(poses[k]) >= 2 else None, sample.camera, config, track_weights, gains[k],
+            )  # fmt: skip
+            current[k] = pose
+            curves[k, t, : len(history)] = history
+            iterations[k, t] = len(history)
+            per_frame[k, t] = time.perf_counter() - start
+            if gains[k] is not None:
+                gain_history[k, t] = gains[k].numpy()
+        for k in range(n_parts):
+            poses[k].append(current[k])
         if progress is not None:
-            progress(t, n_frames, float(per_frame[t]))
-    timings = {
-        "total_s": time.perf_counter() - begin,
-        "per_frame_s": per_frame,
-        "iterations": iterations,
-        "colour_gain": gains,
-    }
-    return Stage1Result(torch.stack(poses).numpy(), curves, timings)
+            progress(t, n_frames, time.perf_counter() - tic)
+    total = time.perf_counter() - begin
+    return [
+        Stage1Result(
+            torch.stack(poses[k]).numpy(), curves[k],
+            {"total_s": total, "per_frame_s": per_frame[k], "iterations": iterations[k],
+             "colour_gain": gain_history[k]},
+        )  # fmt: skip
+        for k in range(n_parts)
+    ]

@@ -64,7 +64,7 @@ def run(sample: Sample, config: RigidConfig, ctx: RunContext) -> HOIResult:
 
     tic = time.perf_counter()
     is_dynamic = np.ones(len(cloud), dtype=bool)
-    stage1 = run_stage1_logged(sample, cloud, is_dynamic, binding, None, config, ctx, "rigid stage I")
+    (stage1,) = run_stage1_logged(sample, cloud, is_dynamic, binding, None, config, ctx, "rigid stage I")
     timings["stage1"] = time.perf_counter() - tic
 
     transforms = stage1.part_transforms[None]
@@ -72,7 +72,7 @@ def run(sample: Sample, config: RigidConfig, ctx: RunContext) -> HOIResult:
     joint = fit_part_joint(stage1.part_transforms, points, config)
     tic = time.perf_counter()
     outputs = write_outputs(
-        sample, cloud, is_dynamic, np.zeros(len(cloud), dtype=np.int64), transforms, stage1, config, ctx
+        sample, cloud, is_dynamic, np.zeros(len(cloud), dtype=np.int64), transforms, [stage1], config, ctx
     )
     if outputs:
         timings["outputs"] = time.perf_counter() - tic
