@@ -4,13 +4,14 @@ Pipeline of :func:`run` for one sample (inputs only):
 
 1. canonical object Gaussians (:func:`gaussians_from_canonical`, at most ``max_gaussians``), optionally
    an appearance fit (colours and opacities) to frame 0;
-2. :func:`segment_parts` → dynamic assignment of the canonical points → of the Gaussians, and the
-   quasi-static binding pairs mapped to Gaussian indices;
+2. :func:`segment_parts` → the part of each canonical point (0 static, 1 … K moving) → of the
+   Gaussians, and the quasi-static binding pairs mapped to Gaussian indices;
 3. Lucas–Kanade tracks of points on the frame-0 object mask through the whole video, each bound to the
    nearest projected visible Gaussian at frame 0 (within ``match_px``);
-4. :func:`run_stage1` → T^d(t);
-5. an :class:`ObjectMotion` with K = 2 parts (0: static base at identity, 1: the dynamic part) and a
-   joint fitted to T^d(t) (:func:`fit_joint`).
+4. :func:`run_stage1_parts` → T^d_k(t) for each moving part k;
+5. an :class:`ObjectMotion` with K + 1 parts (0: static base at identity, 1 … K: the moving parts, K
+   the number of rigid motion groups the segmentation found, usually 1) and a joint fitted to each
+   T^d_k(t) (:func:`fit_joint`).
 
 The helpers :func:`build_cloud`, :func:`track_object` and :func:`stage1_config` are shared with the
 ``rigid`` baseline. Only numpy and the toolkit's light modules are imported at module level; torch,
@@ -396,8 +397,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         ctx: run context (``rng``, ``log``, ``track``).
 
     Returns:
-        An :class:`HOIResult` with K = 2: part 0 the static base (identity), part 1 the dynamic part with
-        the Stage I transforms; ``point_labels`` over all canonical points; joints (None, fitted joint).
+        An :class:`HOIResult` with K + 1 parts: part 0 the static base (identity), parts 1 … K the moving
+        parts with their Stage I transforms; ``point_labels`` over all canonical points; joints (None,
+        one fitted joint per moving part).
         Diagnostics: ``stage1_loss_curves`` (T, iterations), ``appearance_loss`` (iterations,),
         ``n_binding_pairs``, ``pos_prompts`` / ``neg_prompts``, ``t_src`` / ``t_tgt``, track counts.
         A sample where no point moves gives identity transforms (K = 1) and a log line.
@@ -486,8 +488,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
 SPEC = MethodSpec(
     name="arthoi",
     description=(
-        "ArtHOI, object part so far: flow-based part segmentation + per-frame SE(3) of the dynamic part "
-        "(Stage I, L_r^o + L_a + L_s + L_tr); the human Stage II is not implemented yet"
+        "ArtHOI, object part so far: flow-based part segmentation (one part per rigid motion group) + "
+        "per-frame SE(3) of each moving part (Stage I, L_r^o + L_a + L_s + L_tr); the human Stage II is "
+        "not implemented yet"
     ),
     config_cls=ArthoiConfig,
     run=run,

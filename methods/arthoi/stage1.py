@@ -564,7 +564,7 @@ def run_stage1_parts(
         binding_pairs: (E, 2) (dynamic, static) Gaussian pairs of all parts, or None.
         config: settings.
         progress: called as ``progress(t, T, seconds)`` after each frame (all parts).
-        track_weights: (M, K') weights for ``track_gaussians`` of shape (M, K'); None is uniform.
+        track_weights: (M, J) weights of the J Gaussians each track is bound to; None is uniform.
 
     Returns:
         K :class:`Stage1Result`, part 1 first.
