@@ -339,30 +339,44 @@ def test_change_veto_removes_static_pixels_only(cabinet):
         assert static_part[vetoed].mean() >= 0.8, static_part[vetoed].mean()
 
 
-def test_motion_groups_splits_two_homographies_and_keeps_one():
+def test_motion_groups_splits_two_rigid_motions_and_keeps_one():
+    from arthoi_bench.geometry.rotations import revolute_transform
     from arthoi_bench.methods.arthoi.flow_segmentation import motion_groups
 
     rng = np.random.default_rng(0)
-    left = rng.uniform([5, 5], [30, 40], size=(60, 2))
-    right = rng.uniform([35, 5], [60, 40], size=(50, 2))
-    # Two different motions, sideways and downwards (not one homography: opposite sideways shifts would
-    # be, as a scaling about the middle).
-    shift_left = left + [-6.0, 0.5] + 0.02 * (left - 20)
-    shift_right = right + [0.5, 7.0] - 0.03 * (right - 45)
-    src = np.concatenate([left, right])
-    dst = np.concatenate([shift_left, shift_right]) + rng.normal(0, 0.3, size=(110, 2))
-    groups = motion_groups(src, dst)
+    K = np.array([[400.0, 0, 96], [0, 400.0, 72], [0, 0, 1]])
+
+    def panel(x0: float, x1: float, n: int) -> np.ndarray:  # points on a plane 2 m in front of the camera
+        return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(-0.3, 0.3, n), np.full(n, 2.0)])
+
+    def project(points: np.ndarray, transform: np.ndarray) -> np.ndarray:
+        moved = points @ transform[:3, :3].T + transform[:3, 3]
+        return (moved[:, :2] / moved[:, 2:]) * [K[0, 0], K[1, 1]] + K[:2, 2]
+
+    # Two panels turning the opposite ways about their outer edges, about axes that the image shows
+    # (about the viewing direction: 10° moves the inner edges by about 20 px).
+    axis = np.array([0.0, 0.0, 1.0])
+    left, right = panel(-0.6, -0.05, 60), panel(0.05, 0.6, 50)
+    open_left = revolute_transform(axis, np.array([-0.6, 0.0, 2.0]), np.radians(10.0))
+    open_right = revolute_transform(axis, np.array([0.6, 0.0, 2.0]), np.radians(-10.0))
+    starts = np.concatenate([left, right])
+    ends = np.concatenate([project(left, open_left), project(right, open_right)])
+    ends += rng.normal(0, 0.3, size=ends.shape)
+    groups = motion_groups(starts, ends, K)
     assert sorted(np.bincount(groups)[1:].tolist()) == [50, 60]
     assert len(set(groups[:60])) == 1 and len(set(groups[60:])) == 1 and groups[0] != groups[-1]
-    # One motion with noisy tracks (a tenth of them off by 2-4 px) stays one group.
-    one = np.concatenate([shift_left, left + [-6.0, 0.5] + 0.02 * (left - 20)])
-    noisy = one + rng.normal(0, 0.5, size=one.shape)
-    noisy[::10] += rng.uniform(2, 4, size=(12, 2))
-    assert (motion_groups(np.concatenate([left, left]), noisy) == 1).all()
-    assert (motion_groups(src[:5], dst[:5]) == 1).all()  # too few tracks
-    assert (motion_groups(src, dst, max_groups=1) == 1).all()
-    with pytest.raises(ValidationError, match="differ"):
-        motion_groups(src, dst[:-1])
+    # One door with a handle standing 6 cm off its plane, noisy tracks and a tenth of them 2-4 px off:
+    # one rigid motion, one group (the panel's image homography misses the handle by a median 4.9 px).
+    handle = panel(-0.15, -0.1, 20) - [0.0, 0.0, 0.06]
+    door = np.concatenate([left, handle])
+    tilt = revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.6, 0.0, 2.0]), np.radians(20.0))
+    noisy = project(door, tilt) + rng.normal(0, 0.5, size=(80, 2))
+    noisy[::10] += rng.uniform(2, 4, size=(8, 2))
+    assert (motion_groups(door, noisy, K) == 1).all()
+    assert (motion_groups(starts[:5], ends[:5], K) == 1).all()  # too few tracks
+    assert (motion_groups(starts, ends, K, max_groups=1) == 1).all()
+    with pytest.raises(ValidationError, match="2D ends"):
+        motion_groups(starts, ends[:-1], K)
 
 
 def test_segment_parts_finds_both_doors_of_a_two_door_cabinet(tmp_path_factory):

@@ -565,36 +565,46 @@ def unchanged_pixels(
 
 # ------------------------------------------------------------------------------ 8c. motion groups
 def motion_groups(
-    src: np.ndarray,
+    points_cam: np.ndarray,
     dst: np.ndarray,
+    K: np.ndarray,
     max_groups: int = 3,
     inlier_px: float = 3.0,
     min_fraction: float = 0.15,
     min_tracks: int = 12,
     distinct_factor: float = 2.0,
+    separation_px: float = 12.0,
     seed: int = 0,
 ) -> np.ndarray:
     """Split moving tracks into rigid motion groups, one per moving part (beyond the paper).
 
-    The image motion of a rigid planar part between two frames is a homography (exactly for a plane,
-    nearly for a thin panel), so the groups are found by sequential RANSAC: the homography with the most
-    inliers (within ``inlier_px``) takes its inliers; the rest is searched again; a further group needs
-    at least ``min_fraction`` of the moving tracks and ``min_tracks`` tracks. The groups are then
-    refined (each track to the homography that predicts it best, each homography refitted to its
+    Each track has a 3D start (its pixel at frame 0 lifted with the canonical object's depth, in the
+    camera frame) and a 2D end (its pixel in the target frame). A rigid part moves all its points by one
+    SE(3), so the groups are found by sequential RANSAC on perspective-n-point poses: the pose with the
+    most inliers (reprojection within ``inlier_px``) takes its inliers; the rest is searched again; a
+    further group needs at least ``min_fraction`` of the moving tracks and ``min_tracks`` tracks. The
+    groups are then refined (each track to the pose that predicts it best, each pose refitted to its
     tracks, five times); k groups are kept only if their mean residual (truncated at 4 · inlier_px) is
-    ``distinct_factor`` times below that of k − 1 (k = 1: one homography for all tracks) — a homography
-    is flexible enough to absorb part of a second motion, and noisy tracks of a single part leave RANSAC
-    groups that explain little more than one.
-    Tracks no group predicts within ``3 · inlier_px`` join the largest group.
+    ``distinct_factor`` times below that of k − 1 (k = 1: one pose for all tracks) *and* every group's
+    tracks are predicted badly by the other groups' poses (median residual ≥ ``separation_px``). The
+    second test is what tells parts from noise: on the default set and seed 1 the true splits (the
+    two-door cabinets) had separations of 18.6–20.4 px, the false candidate splits of single parts (noisy
+    tracks near edges and handles) at most 9.6 px, though their residual score also halved. A 3D rigid motion
+    rather than an image homography: a handle standing off a door's plane moves with the door but not
+    by the door's homography, and homography groups split single doors on other seeds (seed 1: the
+    metaworld door, the slide cabinet and a microwave). Tracks no group predicts within
+    ``3 · inlier_px`` join the largest group.
 
     Args:
-        src: (N, 2) positions of the moving tracks in the source frame, pixels.
-        dst: (N, 2) positions in the target frame.
+        points_cam: (N, 3) track starts in the camera frame at frame 0, metres (z > 0).
+        dst: (N, 2) positions in the target frame, pixels.
+        K: (3, 3) intrinsics.
         max_groups: at most this many groups.
-        inlier_px: RANSAC inlier distance, pixels.
+        inlier_px: RANSAC inlier reprojection distance, pixels.
         min_fraction: smallest share of the tracks a second or later group needs.
         min_tracks: smallest track count of a second or later group.
         distinct_factor: how many times smaller the residual score of k groups must be than of k − 1.
+        separation_px: smallest median residual of a group's tracks under the other groups' poses, px.
         seed: OpenCV's RNG seed for RANSAC (deterministic).
 
     Returns:
@@ -602,64 +612,84 @@ def motion_groups(
     """
     import cv2
 
-    src = np.asarray(src, dtype=np.float64).reshape(-1, 2)
+    points_cam = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
     dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
-    if src.shape != dst.shape:
-        raise ValidationError(f"motion_groups: src {src.shape} and dst {dst.shape} differ")
-    n = len(src)
+    if len(points_cam) != len(dst):
+        raise ValidationError(f"motion_groups: {len(points_cam)} 3D starts but {len(dst)} 2D ends")
+    K = np.asarray(K, dtype=np.float64)
+    n = len(dst)
     groups = np.ones(n, dtype=np.int64)
     if n < 8 or max_groups <= 1:
         return groups
+    Pose = tuple[np.ndarray, np.ndarray]
 
-    def fit(indices: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
-        if len(indices) < 4:
-            return None, np.zeros(len(indices), dtype=bool)
+    def fit(indices: np.ndarray) -> tuple[Pose | None, np.ndarray]:
+        none = np.zeros(len(indices), dtype=bool)
+        if len(indices) < 6:
+            return None, none
         cv2.setRNGSeed(int(seed))
-        homography, inliers = cv2.findHomography(
-            src[indices], dst[indices], cv2.RANSAC, inlier_px, maxIters=2000, confidence=0.999
-        )
-        if homography is None:
-            return None, np.zeros(len(indices), dtype=bool)
-        return homography, inliers.reshape(-1).astype(bool)
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            points_cam[indices], dst[indices], K, None, iterationsCount=1000, reprojectionError=inlier_px,
+            confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
+        )  # fmt: skip
+        if not ok or inliers is None:
+            return None, none
+        mask = none.copy()
+        mask[inliers.reshape(-1)] = True
+        return (rvec, tvec), mask
 
-    def residuals(homography: np.ndarray) -> np.ndarray:
-        mapped = cv2.perspectiveTransform(src.reshape(-1, 1, 2), homography).reshape(-1, 2)
-        return np.linalg.norm(mapped - dst, axis=1)
+    def refit(pose: Pose, members: np.ndarray) -> Pose:
+        if len(members) < 6:
+            return pose
+        ok, rvec, tvec = cv2.solvePnP(
+            points_cam[members], dst[members], K, None, pose[0].copy(), pose[1].copy(),
+            useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE,
+        )  # fmt: skip
+        return (rvec, tvec) if ok else pose
 
-    homographies: list[np.ndarray] = []
+    def residuals(pose: Pose) -> np.ndarray:
+        projected, _ = cv2.projectPoints(points_cam, pose[0], pose[1], K, None)
+        return np.linalg.norm(projected.reshape(-1, 2) - dst, axis=1)
+
+    poses: list[Pose] = []
     remaining = np.arange(n)
-    while len(homographies) < max_groups and len(remaining) >= 4:
-        homography, inliers = fit(remaining)
+    while len(poses) < max_groups and len(remaining) >= 6:
+        pose, inliers = fit(remaining)
         count = int(inliers.sum())
-        if homography is None or (homographies and (count < min_tracks or count < min_fraction * n)):
+        if pose is None or (poses and (count < min_tracks or count < min_fraction * n)):
             break
-        homographies.append(homography)
+        poses.append(refit(pose, remaining[inliers]))
         remaining = remaining[~inliers]
-    if len(homographies) <= 1:
+    if len(poses) <= 1:
         return groups
-    def refine(candidates: list[np.ndarray]) -> np.ndarray:
+
+    def refine(candidates: list[Pose]) -> np.ndarray:
         """(N, k) residuals after alternating assignment and refitting, five times."""
         for _ in range(5):
-            groups = np.argmin(np.stack([residuals(h) for h in candidates], axis=1), axis=1)
-            refitted = []
-            for k, homography in enumerate(candidates):
-                members = np.flatnonzero(groups == k)
-                fitted = cv2.findHomography(src[members], dst[members], 0)[0] if len(members) >= 4 else None
-                refitted.append(fitted if fitted is not None else homography)
-            candidates = refitted
-        return np.stack([residuals(h) for h in candidates], axis=1)
+            owner = np.argmin(np.stack([residuals(c) for c in candidates], axis=1), axis=1)
+            candidates = [refit(c, np.flatnonzero(owner == k)) for k, c in enumerate(candidates)]
+        return np.stack([residuals(c) for c in candidates], axis=1)
 
-    # Model selection: k groups only if they explain the motion distinct_factor times better than k − 1
-    # (noisy tracks of one part leave RANSAC groups that explain little more).
     def score(errors: np.ndarray) -> float:
         """Mean residual truncated at 4 · inlier_px: a median would ignore a minority group's misfit."""
         return float(np.minimum(errors.min(axis=1), 4 * inlier_px).mean())
 
-    single = fit(np.arange(n))[0]
-    best = residuals(single)[:, None] if single is not None else np.full((n, 1), np.inf)
-    for k in range(2, len(homographies) + 1):
-        errors = refine(homographies[:k])
-        if score(errors) * distinct_factor > score(best):
+    single, inliers = fit(np.arange(n))
+    best = residuals(refit(single, np.flatnonzero(inliers)))[:, None] if single is not None else None
+    if best is None:
+        return groups
+    def separation(errors: np.ndarray) -> float:
+        """Smallest over groups of the median residual of its tracks under the best *other* pose."""
+        owner = np.argmin(errors, axis=1)
+        medians = []
+        for j in range(errors.shape[1]):
+            others = np.delete(errors[owner == j], j, axis=1)
+            medians.append(float(np.median(others.min(axis=1))) if len(others) else 0.0)
+        return min(medians)
+
+    for k in range(2, len(poses) + 1):
+        errors = refine(poses[:k])
+        if score(errors) * distinct_factor > score(best) or separation(errors) < separation_px:
             break
         best = errors
     if best.shape[1] == 1:
@@ -668,9 +698,10 @@ def motion_groups(
     groups = np.argmin(errors, axis=1) + 1
     groups[errors.min(axis=1) > 3 * inlier_px] = 1
     # Renumber by size (1: the largest) and drop groups that ended up too small.
-    sizes = np.bincount(groups, minlength=len(homographies) + 1)[1:]
+    n_candidates = errors.shape[1]
+    sizes = np.bincount(groups, minlength=n_candidates + 1)[1:]
     order = np.argsort(-sizes, kind="stable")
-    renumber = np.zeros(len(homographies) + 1, dtype=np.int64)
+    renumber = np.zeros(n_candidates + 1, dtype=np.int64)
     for rank, group in enumerate(order):
         keep = sizes[group] >= min_tracks and (rank == 0 or sizes[group] >= min_fraction * n)
         renumber[group + 1] = rank + 1 if keep else 1
@@ -856,15 +887,23 @@ def segment_parts(
     usable = known0 & (labels != AMBIGUOUS)
     pos, neg = kmeans_prompts(points0[usable], labels[usable], config.n_pos, config.n_neg, rng)
 
-    # Moving parts: rigid motion groups of the dynamic tracks (one group: the paper's single part).
+    render = render_canonical(sample, supersample=config.render_supersample)
+
+    # Moving parts: rigid motion groups of the dynamic tracks (one group: the paper's single part), each
+    # track's frame-0 pixel lifted to 3D with the canonical object's own depth (not ground truth).
+    height, width = render.depth.shape
+    pixel = np.clip(np.rint(np.nan_to_num(points0)).astype(np.int64), 0, [width - 1, height - 1])
+    depth0 = render.depth[pixel[:, 1], pixel[:, 0]].astype(np.float64)
     track_group = np.zeros(len(points), dtype=np.int64)
-    grouped = usable & (labels == DYNAMIC) & visible[0] & visible[-1]
+    grouped = usable & (labels == DYNAMIC) & visible[0] & visible[-1] & (depth0 > 0)
+    K = np.asarray(camera.K, dtype=np.float64)
+    u, v = points0[grouped, 0], points0[grouped, 1]
+    rays = np.column_stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
+    starts = rays * depth0[grouped, None]  # camera frame at frame 0, metres
     track_group[grouped] = motion_groups(
-        tracks[0][grouped], tracks[-1][grouped], config.max_parts, config.group_inlier_px, seed=config.seed
+        starts, tracks[-1][grouped], K, config.max_parts, config.group_inlier_px, seed=config.seed
     )
     n_parts = max(int(track_group.max()), 1)
-
-    render = render_canonical(sample, supersample=config.render_supersample)
     segment_with_info = getattr(segmenter, "segment_with_info", None)
 
     def run_segmenter(positive: np.ndarray, negative: np.ndarray) -> tuple[np.ndarray, str]:
