@@ -344,3 +344,24 @@ def test_stage1_parts_recovers_two_doors_turning_apart() -> None:
         Stage1Config(iterations=5),
     )
     np.testing.assert_allclose(single.part_transforms, again.part_transforms)
+
+
+def test_an_implausible_step_is_never_returned(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, optimise_frame
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    # The last frame (30°) as the target of a frame whose warm start is the rest pose: the tracks pull
+    # the door 30° in one step, beyond max_step_deg.
+    tensors, dyn, rest = (
+        CloudTensors.from_cloud(cloud),
+        torch.as_tensor(is_dynamic),
+        torch.eye(4, dtype=torch.float64),
+    )
+    turned = {}
+    for limit in (10.0, 180.0):
+        pose, _ = optimise_frame(
+            1, tensors, dyn, sample.video[-1], sample.masks.object[-1], tracks[-1], track_gaussians, pairs,
+            rest, None, sample.camera, Stage1Config(max_step_deg=limit),
+        )  # fmt: skip
+        turned[limit] = np.degrees(geodesic_angle(pose[:3, :3].numpy(), np.eye(3)))
+    assert turned[10.0] <= 10.0 + 1e-6 and turned[180.0] > 15.0, turned

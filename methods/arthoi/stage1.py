@@ -55,7 +55,11 @@ Beyond the paper (tested on a scene with a known answer):
 
 Numerical safety: an iteration whose loss or gradient is not finite ends the frame (the best finite
 iterate is kept), and every returned pose is projected back onto SO(3) (:func:`orthonormalise`), so
-products of many warm starts cannot drift off the rotation group.
+products of many warm starts cannot drift off the rotation group. An iterate turned more than
+``max_step_deg`` (5°) from the warm start is never returned: parts do not turn that much between two
+video frames beyond the constant-velocity guess (the largest such turn returned on the ten single-part
+samples of the default set was 1.8°), while on its two-door cabinets a door turning edge-on jumped 42°
+in one frame (its tracks lost), or drifted off in steps of up to 8°, and never came back.
 
 Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
 this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
@@ -121,6 +125,10 @@ class Stage1Config:
     )
     lr_gain: float = field(default=1e-2, metadata={"help": "Adam lr of the colour gain, per step"})
     grad_clip: float = field(default=1.0, metadata={"help": "gradient-norm clip of the increment"})
+    max_step_deg: float = field(
+        default=5.0,
+        metadata={"help": "an iterate turned more than this from the warm start is never returned, degrees"},
+    )
     resolution_scale: float = field(
         default=1.0, metadata={"help": "render at this fraction of the video size"}
     )
@@ -428,6 +436,7 @@ def optimise_frame(
         return to_centroid @ pose_from_increment(omega, v) @ from_centroid @ start
 
     history: list[float] = []
+    max_step_rad = math.radians(config.max_step_deg)
     best_loss, best_pose = math.inf, start.clone()
     best_gain = None if gain_param is None else gain_param.detach().clone()
     ref_loss, last_improved = math.inf, 0
@@ -486,7 +495,8 @@ def optimise_frame(
         if not torch.isfinite(grad_norm):
             break
         history.append(value)
-        if value < best_loss:
+        plausible = float(omega.detach().norm()) <= max_step_rad
+        if value < best_loss and plausible:
             best_loss, best_pose = value, pose.detach().clone()
             if gain_param is not None:
                 best_gain = gain_param.detach().clone()
