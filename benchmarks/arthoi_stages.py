@@ -59,12 +59,22 @@ def main() -> int:
     print(f"  the {BUDGET_S:.0f} s budget ({verdict})")
     iterations = np.asarray(result.diagnostics.get("stage1_iterations", np.zeros(1)))
     print(f"Stage I iterations per frame: mean {iterations[1:].mean():.1f}, max {iterations.max()}")
-    gt = full.ground_truth.part_transforms[:, :n]
-    motion = [geodesic_angle(g[-1, :3, :3], np.eye(3)) + np.linalg.norm(g[-1, :3, 3]) for g in gt]
-    moving = int(np.argmax(motion))
-    estimate = result.object_motion.part_transforms[-1]  # type: ignore[union-attr]
-    errors = np.degrees(geodesic_angle(estimate[1:, :3, :3], gt[moving, 1:, :3, :3]))
-    print(f"rotation error of the moving part here: mean {errors.mean():.2f} deg, max {errors.max():.2f} deg")
+    from arthoi_bench.metrics.articulation import match_parts
+
+    truth = full.ground_truth
+    motion = result.object_motion
+    gt = truth.part_transforms[:, :n]
+    moving = [k for k in range(1, truth.n_parts) if truth.joint_types[k] != "fixed"]
+    matches = match_parts(
+        truth.point_part_labels, motion.point_labels, moving, truth.n_parts, motion.part_transforms.shape[0]
+    )  # type: ignore[union-attr]
+    for match in matches:
+        estimate = motion.part_transforms[match.est_part]  # type: ignore[union-attr]
+        errors = np.degrees(geodesic_angle(estimate[1:, :3, :3], gt[match.gt_part, 1:, :3, :3]))
+        print(
+            f"rotation error of moving part {match.gt_part} here (estimated part {match.est_part}, IoU "
+            f"{match.iou:.2f}): mean {errors.mean():.2f} deg, max {errors.max():.2f} deg"
+        )
     return 0
 
 

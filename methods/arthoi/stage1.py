@@ -58,8 +58,10 @@ iterate is kept), and every returned pose is projected back onto SO(3) (:func:`o
 products of many warm starts cannot drift off the rotation group. An iterate turned more than
 ``max_step_deg`` (5°) from the warm start is never returned: parts do not turn that much between two
 video frames beyond the constant-velocity guess (the largest such turn returned on the ten single-part
-samples of the default set was 1.8°), while on its two-door cabinets a door turning edge-on jumped 42°
-in one frame (its tracks lost), or drifted off in steps of up to 8°, and never came back.
+samples of the default set was 1.8°, where the bound changes nothing). It was added for the two-door
+cabinets, where a door turning edge-on jumped 42° in one frame (its tracks lost); it bounds such jumps
+but did not cure them — the estimate still runs away over several frames (the warm start's velocity
+grows), so those doors end far off (docs/arthoi.md).
 
 Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
 this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
