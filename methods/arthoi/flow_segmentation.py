@@ -27,7 +27,7 @@ import numpy as np
 
 from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.api.sample import Sample
-from arthoi_bench.geometry.camera import project_points
+from arthoi_bench.geometry.camera import backproject_pixels, project_points
 from arthoi_bench.methods.arthoi.prompt_segmenter import GrabCutSegmenter, PromptSegmenter
 from arthoi_bench.methods.common.point_tracking import (
     LucasKanadeTracker,
@@ -678,6 +678,7 @@ def motion_groups(
     best = residuals(refit(single, np.flatnonzero(inliers)))[:, None] if single is not None else None
     if best is None:
         return groups
+
     def separation(errors: np.ndarray) -> float:
         """Smallest over groups of the median residual of its tracks under the best *other* pose."""
         owner = np.argmin(errors, axis=1)
@@ -896,12 +897,9 @@ def segment_parts(
     depth0 = render.depth[pixel[:, 1], pixel[:, 0]].astype(np.float64)
     track_group = np.zeros(len(points), dtype=np.int64)
     grouped = usable & (labels == DYNAMIC) & visible[0] & visible[-1] & (depth0 > 0)
-    K = np.asarray(camera.K, dtype=np.float64)
-    u, v = points0[grouped, 0], points0[grouped, 1]
-    rays = np.column_stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
-    starts = rays * depth0[grouped, None]  # camera frame at frame 0, metres
+    starts = backproject_pixels(points0[grouped], depth0[grouped], camera.K, np.eye(4))  # camera frame
     track_group[grouped] = motion_groups(
-        starts, tracks[-1][grouped], K, config.max_parts, config.group_inlier_px, seed=config.seed
+        starts, tracks[-1][grouped], camera.K, config.max_parts, config.group_inlier_px, seed=config.seed
     )
     n_parts = max(int(track_group.max()), 1)
     segment_with_info = getattr(segmenter, "segment_with_info", None)
@@ -919,10 +917,8 @@ def segment_parts(
     else:
         # One segmenter call per part: its tracks' clusters are the positives, the static clusters and
         # the other parts' clusters the negatives; a pixel claimed twice goes to the nearer part's tracks.
-        group_prompts = [
-            _cluster_centres(points0[grouped & (track_group == k)], config.n_pos, rng)
-            for k in range(1, n_parts + 1)
-        ]
+        group_points = [points0[grouped & (track_group == k)] for k in range(1, n_parts + 1)]
+        group_prompts = [_cluster_centres(members, config.n_pos, rng) for members in group_points]
         part_masks, paths = [], []
         for k in range(n_parts):
             others = [group_prompts[j] for j in range(n_parts) if j != k]
@@ -937,9 +933,7 @@ def segment_parts(
 
             rows, cols = np.nonzero(claimed)
             pixels = np.column_stack([cols, rows]).astype(np.float64)
-            distances = np.stack([
-                cKDTree(points0[grouped & (track_group == k)]).query(pixels)[0] for k in range(1, n_parts + 1)
-            ], axis=1)  # fmt: skip
+            distances = np.stack([cKDTree(members).query(pixels)[0] for members in group_points], axis=1)
             owner = np.argmin(distances, axis=1)
             for k in range(n_parts):
                 part_masks[k][rows, cols] = owner == k

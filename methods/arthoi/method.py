@@ -283,9 +283,8 @@ def run_stage1_logged(
     def progress(t: int, n_frames: int, seconds: float) -> None:
         next(bar, None)
 
-    parts = np.asarray(part_of_gaussian).astype(np.int64)
     results = run_stage1_parts(
-        sample, cloud, parts, binding.tracks if binding.n_tracked else None,
+        sample, cloud, part_of_gaussian, binding.tracks if binding.n_tracked else None,
         binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
     )  # fmt: skip
     for _ in bar:  # close the bar

@@ -6,7 +6,7 @@ Per sample, in the run's ``artifacts/<sample id>/`` folder (see :meth:`Context.a
   CloudCompare / Blender): ``x y z`` (metres, world = canonical frame 0), ``red green blue`` (the fitted
   colours, uchar), ``part`` (uchar: 0 static, 1 … K the moving parts) and ``opacity`` (float).
 - ``overlay.mp4``: the input video with the reconstruction rendered over it (Gaussians at each frame's
-  pose, dynamic part tinted orange, static part blue, 50 % blend) beside the plain input.
+  pose, tinted by part — static blue, moving parts orange, green, pink — 50 % blend) beside the input.
 - ``stage1_loss.png``: Stage I's final loss and iteration count per frame and the loss curves of a few
   frames.
 
@@ -44,9 +44,9 @@ def write_gaussians_ply(path: str | Path, cloud: GaussianCloud, part: np.ndarray
         The path written.
     """
     n = len(cloud.means)
-    dynamic = np.asarray(part).astype(np.int64).reshape(-1)
-    if len(dynamic) != n:
-        raise ValueError(f"write_gaussians_ply: {n} Gaussians but {len(dynamic)} part labels")
+    labels = np.asarray(part).astype(np.int64).reshape(-1)
+    if len(labels) != n:
+        raise ValueError(f"write_gaussians_ply: {n} Gaussians but {len(labels)} part labels")
     vertex = np.empty(
         n,
         dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),
@@ -56,7 +56,7 @@ def write_gaussians_ply(path: str | Path, cloud: GaussianCloud, part: np.ndarray
     colours = np.clip(np.asarray(cloud.colors, dtype=np.float64) * 255 + 0.5, 0, 255).astype(np.uint8)
     vertex["x"], vertex["y"], vertex["z"] = means[:, 0], means[:, 1], means[:, 2]
     vertex["red"], vertex["green"], vertex["blue"] = colours[:, 0], colours[:, 1], colours[:, 2]
-    vertex["part"] = dynamic.astype(np.uint8)
+    vertex["part"] = labels.astype(np.uint8)
     vertex["opacity"] = np.asarray(cloud.opacities, dtype=np.float64)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment arthoi-bench canonical object Gaussians\n"
