@@ -365,3 +365,71 @@ def test_an_implausible_step_is_never_returned(door_scene) -> None:  # noqa: ANN
         )  # fmt: skip
         turned[limit] = np.degrees(geodesic_angle(pose[:3, :3].numpy(), np.eye(3)))
     assert turned[10.0] <= 10.0 + 1e-6 and turned[180.0] > 15.0, turned
+
+
+def test_track_refresher_reseeds_a_part_whose_tracks_died(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.geometry.camera import project_points
+    from arthoi_bench.methods.arthoi.track_refresh import TrackRefresher
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
+    part = is_dynamic.astype(np.int64)
+    dead = tracks.copy()
+    dead[2:] = np.nan  # every door track lost from frame 2 on
+    camera = sample.camera
+    refresher = TrackRefresher(
+        sample.video, sample.masks.object, camera.K, camera.world2cam, cloud, part,
+        LucasKanadeTracker(win_size=7, levels=2), dead, track_gaussians, n_points=60, tolerance_m=0.02,
+    )  # fmt: skip
+    assert refresher(0, gt[:1, 0]) is None  # all alive at frame 1
+    update = refresher(1, gt[None, 1])
+    assert update is not None
+    new_tracks, new_gaussians = update
+    n_old = len(track_gaussians)
+    added = new_tracks[:, n_old:]
+    assert added.shape[1] == refresher.n_added[0] > 20
+    assert np.isnan(added[0]).all() and np.isfinite(added[1]).all()
+    assert is_dynamic[new_gaussians[n_old:]].all()
+    np.testing.assert_array_equal(new_tracks[:, :n_old], dead, strict=True)
+    # Bound through the true pose, the new tracks follow their Gaussians' true projections.
+    for t in range(1, len(gt)):
+        world = cloud.means[new_gaussians[n_old:]] @ gt[t, :3, :3].T + gt[t, :3, 3]
+        uv, _ = project_points(world, camera.K, camera.world2cam)
+        alive = np.isfinite(added[t]).all(axis=1)
+        assert alive.mean() > 0.5, t
+        error = np.linalg.norm(added[t, alive] - uv[alive], axis=1)
+        assert np.median(error) < 1.0, (t, np.median(error))
+    assert refresher(2, gt[None, 2]) is None  # enough live tracks again
+    assert refresher.n_refreshed.tolist() == [1]
+
+
+def test_stage1_calls_refresh_after_every_frame_and_uses_its_tracks(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
+    shifted = tracks + np.array([6.0, 0.0])  # tracks 6 px off: they must pull the estimate away
+    calls: list[tuple[int, tuple[int, ...]]] = []
+
+    def refresh(t: int, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        calls.append((t, poses.shape))
+        return (shifted, track_gaussians) if t == 3 else None
+
+    config = Stage1Config()
+    plain = run_stage1_parts_one(sample, cloud, is_dynamic, tracks, track_gaussians, config, None)
+    refreshed = run_stage1_parts_one(sample, cloud, is_dynamic, tracks, track_gaussians, config, refresh)
+    assert calls == [(t, (1, 4, 4)) for t in range(1, len(gt))]
+    np.testing.assert_allclose(refreshed.part_transforms[:4], plain.part_transforms[:4])
+    assert _errors_deg(plain.part_transforms, gt).max() < 2.0
+    moved = geodesic_angle(refreshed.part_transforms[4:, :3, :3], plain.part_transforms[4:, :3, :3])
+    assert np.degrees(moved).min() > 1.0
+    with pytest.raises(ValueError, match="track_weights"):
+        weights = np.ones((len(track_gaussians), 1))
+        run_stage1_parts_one(sample, cloud, is_dynamic, tracks, track_gaussians, config, refresh, weights)
+
+
+def run_stage1_parts_one(sample, cloud, is_dynamic, tracks, gaussians, config, refresh, weights=None):  # noqa: ANN001, ANN201
+    from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
+
+    (result,) = run_stage1_parts(
+        sample, cloud, is_dynamic.astype(int), tracks, gaussians, None, config, refresh=refresh,
+        track_weights=weights,
+    )  # fmt: skip
+    return result

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.flow_segmentation import CanonicalRender
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
     from arthoi_bench.methods.arthoi.stage1 import Stage1Config, Stage1Result
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
 
 __all__ = [
     "SPEC",
@@ -87,6 +88,14 @@ class StageOptions:
     track_keyframe_stride: int = field(
         default=10, metadata={"help": "L_tr tracks step this many frames at a time (1: frame to frame)"}
     )
+    track_refresh: bool = field(
+        default=True,
+        metadata={"help": "Stage I: re-seed a part's dying L_tr tracks, bound through its estimated pose"},
+    )
+    track_refresh_fraction: float = field(
+        default=0.5, metadata={"help": "re-seed when a part keeps fewer than this fraction of its tracks"}
+    )
+    track_refresh_gap: int = field(default=5, metadata={"help": "frames between two re-seedings of a part"})
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
@@ -216,6 +225,17 @@ def build_cloud(
     return cloud, curve
 
 
+def loss_tracker(config: StageOptions) -> LucasKanadeTracker:
+    """The tracker of the L_tr tracks (``track_window_px``, ``_normalise_px``, ``_keyframe_stride``)."""
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+
+    return LucasKanadeTracker(
+        win_size=config.track_window_px,
+        normalise_sigma_px=config.track_normalise_px if config.track_normalise_px > 0 else None,
+        keyframe_stride=config.track_keyframe_stride,
+    )
+
+
 def track_object(
     sample: Sample, cloud: GaussianCloud, point_visible: np.ndarray, config: StageOptions
 ) -> TrackBinding:
@@ -231,19 +251,14 @@ def track_object(
         The tracks (NaN where lost) and their Gaussians.
     """
     from arthoi_bench.methods.arthoi.flow_segmentation import map_tracks_to_gaussians
-    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker, sample_track_points
+    from arthoi_bench.methods.common.point_tracking import sample_track_points
 
     video = sample.video
     points = sample_track_points(sample.masks.object[0], video[0], config.n_track_points, min_distance=2.0)
     if len(points) == 0:
         empty = np.zeros((len(video), 0, 2))
         return TrackBinding(empty, np.zeros(0, dtype=np.int64), 0, 0)
-    tracker = LucasKanadeTracker(
-        win_size=config.track_window_px,
-        normalise_sigma_px=config.track_normalise_px if config.track_normalise_px > 0 else None,
-        keyframe_stride=config.track_keyframe_stride,
-    )
-    tracks, visible = tracker.track(video, points, 0, len(video) - 1)
+    tracks, visible = loss_tracker(config).track(video, points, 0, len(video) - 1)
     tracks = np.where(visible[..., None], tracks, np.nan)
     uv, _ = project_points(cloud.means, sample.camera.K, sample.camera.world2cam)
     candidates = np.flatnonzero(np.asarray(point_visible, dtype=bool)[cloud.point_index])
@@ -277,18 +292,31 @@ def run_stage1_logged(
         One Stage I result per moving part.
     """
     from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
+    from arthoi_bench.methods.arthoi.track_refresh import TrackRefresher
 
     bar = ctx.track(range(1, sample.n_frames), label, total=sample.n_frames - 1)
 
     def progress(t: int, n_frames: int, seconds: float) -> None:
         next(bar, None)
 
+    refresher = None
+    if config.track_refresh and config.use_Ltr and binding.n_tracked:
+        refresher = TrackRefresher(
+            sample.video, sample.masks.object, sample.camera.K, sample.camera.world2cam, cloud,
+            np.asarray(part_of_gaussian, dtype=np.int64), loss_tracker(config), binding.tracks,
+            binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
+            fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
+        )  # fmt: skip
     results = run_stage1_parts(
         sample, cloud, part_of_gaussian, binding.tracks if binding.n_tracked else None,
         binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
+        refresh=refresher,
     )  # fmt: skip
     for _ in bar:  # close the bar
         pass
+    for k, result in enumerate(results):
+        result.timings["tracks_refreshed"] = 0 if refresher is None else int(refresher.n_refreshed[k])
+        result.timings["tracks_added"] = 0 if refresher is None else int(refresher.n_added[k])
     return results
 
 

@@ -184,7 +184,8 @@ class Stage1Result:
         part_transforms: (T, 4, 4) float64 canonical → world transform of the dynamic part per frame.
         loss_curves: (T, iterations) total loss per iteration, NaN after early stopping (row 0 all NaN).
         timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run,
-            ``colour_gain`` (T, 3) fitted gains (ones when off).
+            ``colour_gain`` (T, 3) fitted gains (ones when off); :func:`run_stage1_logged` adds the
+            counters ``tracks_refreshed`` (re-seedings of the part's L_tr tracks) and ``tracks_added``.
     """
 
     part_transforms: np.ndarray
@@ -558,6 +559,7 @@ def run_stage1_parts(
     config: Stage1Config | None = None,
     progress: Callable[[int, int, float], None] | None = None,
     track_weights: np.ndarray | None = None,
+    refresh: Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray] | None] | None = None,
 ) -> list[Stage1Result]:
     """Stage I for K ≥ 1 moving parts (beyond the paper, whose T^d(t) is one part).
 
@@ -577,6 +579,9 @@ def run_stage1_parts(
         config: settings.
         progress: called as ``progress(t, T, seconds)`` after each frame (all parts).
         track_weights: (M, J) weights of the J Gaussians each track is bound to; None is uniform.
+        refresh: called as ``refresh(t, poses)`` after frame t with the (K, 4, 4) poses at t; it may
+            return new ``(tracks, track_gaussians)`` (more tracks, e.g. :class:`TrackRefresher`) used from
+            frame t + 1 on. Not with ``track_weights``.
 
     Returns:
         K :class:`Stage1Result`, part 1 first.
@@ -584,6 +589,8 @@ def run_stage1_parts(
     from arthoi_bench.render.gaussians import transform_gaussians
 
     config = config or Stage1Config()
+    if refresh is not None and track_weights is not None:
+        raise ValueError("run_stage1_parts: refresh adds tracks, which track_weights cannot weigh")
     tensors = cloud if isinstance(cloud, CloudTensors) else CloudTensors.from_cloud(cloud)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     n_parts = int(part.max()) if len(part) else 0
@@ -626,6 +633,10 @@ def run_stage1_parts(
                 gain_history[k, t] = gains[k].numpy()
         for k in range(n_parts):
             poses[k].append(current[k])
+        if refresh is not None:
+            update = refresh(t, torch.stack(current).numpy())
+            if update is not None:
+                tracks, track_gaussians = update
         if progress is not None:
             progress(t, n_frames, time.perf_counter() - tic)
     total = time.perf_counter() - begin
