@@ -8,14 +8,16 @@ a different folder; an explicit ``--run-id`` that already holds another config i
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
 import platform
 import re
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -152,6 +154,40 @@ class RunDir:
     def read_scores(self) -> dict[str, Any]:
         """Read ``scores.json``."""
         return read_json(self.scores_path)
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder for this process (``run`` and ``eval`` write results and records).
+
+        Two processes writing one run folder would race on the metric records and the scores (each
+        writes back what it read); the second is refused instead. The lock is an advisory ``flock`` on
+        ``.lock``, released when the process ends, however it ends.
+
+        Raises:
+            StoreError: another process holds the folder.
+        """
+        import fcntl
+
+        self.path.mkdir(parents=True, exist_ok=True)
+        with open(self.path / ".lock", "a+", encoding="utf-8") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.seek(0)
+                holder = handle.read().strip() or "another process"
+                raise StoreError(
+                    f"{self.path} is in use by {holder}; wait for it, or run with another --out or --run-id"
+                ) from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}")
+            handle.flush()
+            try:
+                yield
+            finally:
+                handle.seek(0)
+                handle.truncate()
+                fcntl.flock(handle, fcntl.LOCK_UN)
 
     def log(self, message: str) -> None:
         """Append a timestamped line to ``log.txt``."""

@@ -150,3 +150,45 @@ def test_interrupted_run_resumes_to_the_same_scores(tmp_path):
     assert json.loads(ref.read_text())["metrics"] == json.loads(cut.read_text())["metrics"]
     log = (cut.parent / "log.txt").read_text()
     assert log.count("done toy-0") == 1  # the finished sample was not recomputed
+
+
+def test_a_run_folder_in_use_by_another_process_is_refused(tmp_path, capsys):
+    assert _run(tmp_path) == 0
+    run = _only_run(tmp_path)
+    before = run.scores_path.read_text()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LOCK, str(run.path)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert _run(tmp_path) == 2
+        err = capsys.readouterr().err
+        assert f"is in use by pid {holder.pid}" in err and str(run.path) in err
+        assert main(["-q", "eval", str(run.path)]) == 2
+    finally:
+        holder.kill()
+        holder.wait()
+    assert run.scores_path.read_text() == before
+    assert _run(tmp_path) == 0  # released when its holder ended
+
+
+def test_run_lock_is_exclusive_and_released(tmp_path):
+    from arthoi_bench.api.errors import StoreError
+
+    run = RunDir(tmp_path / "r")
+    with run.lock():
+        with pytest.raises(StoreError, match="in use by pid"):
+            with run.lock():
+                pass
+    with run.lock():
+        pass
+
+
+_HOLD_LOCK = """
+import sys, time
+from pathlib import Path
+from arthoi_bench.store import RunDir
+with RunDir(Path(sys.argv[1])).lock():
+    print("locked", flush=True)
+    time.sleep(60)
+"""

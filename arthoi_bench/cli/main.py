@@ -239,15 +239,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     run = open_run(
         Path(args.out), identity, {"data_root": str(data_root), "method_kind": spec.kind}, args.run_id
     )
-    start = time.perf_counter()
-    computed = run_method(spec, ablation, config, dataset, sample_ids, args.seed, run, show_progress=show)
-    skipped = len(sample_ids) - len(computed)
-    print(
-        f"{spec.name}/{ablation} on {dataset.name}: {len(computed)} samples run, {skipped} already done "
-        f"({time.perf_counter() - start:.1f} s) -> {run.path}"
-    )
-    if metrics:
-        scores = evaluate_run(run, dataset, metrics, sample_ids, show_progress=show)
+    with run.lock():
+        start = time.perf_counter()
+        computed = run_method(spec, ablation, config, dataset, sample_ids, args.seed, run, show_progress=show)
+        skipped = len(sample_ids) - len(computed)
+        print(
+            f"{spec.name}/{ablation} on {dataset.name}: {len(computed)} samples run, {skipped} already done "
+            f"({time.perf_counter() - start:.1f} s) -> {run.path}"
+        )
+        scores = evaluate_run(run, dataset, metrics, sample_ids, show_progress=show) if metrics else None
+    if scores is not None:
         _print_scores(scores)
     return 0
 
@@ -269,7 +270,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             f"{run.path}: the dataset at {dataset.root} differs from the one this run used "
             f"({dataset.fingerprint()} vs {identity['dataset']})"
         )
-    scores = evaluate_run(run, dataset, _metric_specs(args.metrics), show_progress=not args.quiet)
+    with run.lock():
+        scores = evaluate_run(run, dataset, _metric_specs(args.metrics), show_progress=not args.quiet)
     print(f"scored {scores['run']['n_samples']} samples -> {run.scores_path}")
     _print_scores(scores)
     return 0
