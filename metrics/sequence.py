@@ -19,15 +19,8 @@ import numpy as np
 from arthoi_bench.api import HOIResult, Sample, ValidationError
 from arthoi_bench.api.validation import check_array
 from arthoi_bench.body import CANONICAL_JOINTS, JOINT_INDEX, get_body_model
+from arthoi_bench.body.conversion import Y_UP_TO_Z_UP, y_up_to_z_up
 from arthoi_bench.geometry.rotations import apply_transform
-
-#: y-up (x right, y up, z forward: SMPL-X, LINGO, TRUMANS) → z-up world: (x, y, z) ↦ (x, −z, y).
-Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-
-
-def y_up_to_z_up(points: np.ndarray) -> np.ndarray:
-    """Convert (..., 3) points from a y-up frame to the toolkit's z-up frame (the one place for it)."""
-    return np.asarray(points) @ Y_UP_TO_Z_UP.T
 
 
 @dataclass(frozen=True)
@@ -179,4 +172,11 @@ def build_sequence(result: HOIResult, sample: Sample) -> InteractionSequence:
     )
 
 
-__all__ = ["JOINT_INDEX", "InteractionSequence", "build_sequence", "pose_object", "y_up_to_z_up"]
+__all__ = [
+    "JOINT_INDEX",
+    "Y_UP_TO_Z_UP",
+    "InteractionSequence",
+    "build_sequence",
+    "pose_object",
+    "y_up_to_z_up",
+]

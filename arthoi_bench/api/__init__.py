@@ -3,6 +3,7 @@
 from arthoi_bench.api.dataset import Dataset, DatasetSpec
 from arthoi_bench.api.errors import (
     ArthoiError,
+    BodyModelError,
     DatasetError,
     DatasetMissingError,
     RegistryError,
@@ -29,6 +30,7 @@ __all__ = [
     "GT_FIELDS",
     "Ablation",
     "ArthoiError",
+    "BodyModelError",
     "Camera",
     "CanonicalObject",
     "Dataset",

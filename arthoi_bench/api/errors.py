@@ -27,5 +27,9 @@ class RegistryError(UserError):
     """An unknown or broken plugin name."""
 
 
+class BodyModelError(UserError):
+    """A body model cannot be built: its optional package or the user's model files are missing."""
+
+
 class StoreError(UserError):
     """A run folder conflicts with the request (another config) or is corrupt."""

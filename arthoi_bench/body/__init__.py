@@ -1,9 +1,11 @@
 """Body models: one interface from parameters to vertices and joints with canonical joint names.
 
 The toolkit computes every method's human vertices and joints itself, through the body model a result
-names, so all methods are measured the same way. Built in so far: ``"mesh"``, a mesh sequence given
-explicitly (for adapters of methods that output meshes, such as CHOIS, and for test fixtures). Anny and
-SMPL-X (issue 5) register here the same way.
+names, so all methods are measured the same way. Built in: ``"mesh"``, a mesh sequence given explicitly
+(for adapters of methods that output meshes, such as CHOIS, and for test fixtures); ``"anny"``
+(:mod:`arthoi_bench.body.anny_model`, offline); ``"smplx"``, ``"smplx-male"``, ``"smplx-female"``
+(:mod:`arthoi_bench.body.smplx_model`, with the user's model files). The Anny and SMPL-X modules (and
+torch) are imported only when such a model is asked for (docs/body-models.md).
 
 Joints are returned in :data:`CANONICAL_JOINTS` order: the 22 SMPL-X body joints, then the middle-finger
 bases, heels and big toes the metrics need. Frames: world, z-up, metres (docs/conventions.md).
@@ -82,7 +84,28 @@ class MeshSequenceBody:
         return vertices, joints
 
 
-_BODY_MODELS: dict[str, Callable[[], BodyModel]] = {"mesh": MeshSequenceBody}
+def _anny_body() -> BodyModel:
+    from arthoi_bench.body.anny_model import AnnyBody
+
+    return AnnyBody()
+
+
+def _smplx_body(gender: str) -> Callable[[], BodyModel]:
+    def factory() -> BodyModel:
+        from arthoi_bench.body.smplx_model import SMPLXBody
+
+        return SMPLXBody(gender=gender)
+
+    return factory
+
+
+_BODY_MODELS: dict[str, Callable[[], BodyModel]] = {
+    "mesh": MeshSequenceBody,
+    "anny": _anny_body,
+    "smplx": _smplx_body("neutral"),
+    "smplx-male": _smplx_body("male"),
+    "smplx-female": _smplx_body("female"),
+}
 
 
 def register_body_model(name: str, factory: Callable[[], BodyModel]) -> None:
@@ -95,6 +118,8 @@ def get_body_model(name: str) -> BodyModel:
 
     Raises:
         ValidationError: unknown name (with suggestions).
+        BodyModelError: the model's package is not installed (with the ``pip install`` to run) or its
+            files are missing.
     """
     if name not in _BODY_MODELS:
         raise ValidationError(f"unknown body model '{name}'{suggest(name, _BODY_MODELS)}")
