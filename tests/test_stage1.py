@@ -183,9 +183,10 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     w2c = torch.as_tensor(camera.world2cam)
     full = rasterize(*args, w2c, torch.as_tensor(camera.K), WIDTH, HEIGHT).rgb
     mask = sample.masks.object[0]
-    K, width, height, target, target_mask = _render_grid(
+    K, width, height, target, target_mask, n_pixels = _render_grid(
         camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop_margin_px=2)
     )
+    assert n_pixels == width * height
     ys, xs = np.nonzero(mask)
     x0, y0 = xs.min() - 2, ys.min() - 2
     assert (width, height) == (xs.max() + 3 - x0, ys.max() + 3 - y0)
@@ -193,7 +194,7 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     np.testing.assert_allclose(cropped.numpy(), full[y0 : y0 + height, x0 : x0 + width].numpy(), atol=1e-5)
     np.testing.assert_array_equal(target_mask.numpy(), mask[y0 : y0 + height, x0 : x0 + width])
     # Half resolution: the principal point maps pixel centres, (c + ½)/2 − ½.
-    K_half, w_half, h_half, _, _ = _render_grid(
+    K_half, w_half, h_half, _, _, _ = _render_grid(
         camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop=False, resolution_scale=0.5)
     )
     assert (w_half, h_half) == (WIDTH // 2, HEIGHT // 2)
@@ -379,7 +380,7 @@ def test_track_refresher_reseeds_a_part_whose_tracks_died(door_scene) -> None:  
     camera = sample.camera
     refresher = TrackRefresher(
         sample.video, sample.masks.object, camera.K, camera.world2cam, cloud, part,
-        LucasKanadeTracker(win_size=7, levels=2), dead, track_gaussians, n_points=60, tolerance_m=0.02,
+        LucasKanadeTracker(win_size=7, levels=2), dead, track_gaussians, n_points=60,
     )  # fmt: skip
     assert refresher(0, gt[:1, 0]) is None  # all alive at frame 1
     update = refresher(1, gt[None, 1])
@@ -433,3 +434,39 @@ def run_stage1_parts_one(sample, cloud, is_dynamic, tracks, gaussians, config, r
         track_weights=weights,
     )  # fmt: skip
     return result
+
+
+def test_crop_to_part_renders_less_but_optimises_the_same(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _render_grid, optimise_frame
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    camera = sample.camera
+    uv, _ = project_points_np(cloud.means, camera)
+    config = Stage1Config(crop_margin_px=2)
+    _, w_obj, h_obj, *_, n_obj = _render_grid(camera, sample.video[1], sample.masks.object[1], uv, config)
+    _, w_part, h_part, *_, n_part = _render_grid(
+        camera, sample.video[1], sample.masks.object[1], uv, config, uv[is_dynamic]
+    )
+    assert w_part * h_part < 0.8 * w_obj * h_obj
+    assert n_part == n_obj == w_obj * h_obj
+    tensors = CloudTensors.from_cloud(cloud)
+    eye = torch.eye(4, dtype=torch.float64)
+    outcomes = []
+    for crop_to_part in (False, True):
+        cfg = Stage1Config(crop_to_part=crop_to_part, early_stop_rel=0.0, iterations=40)
+        pose, history = optimise_frame(
+            1, tensors, is_dynamic, sample.video[1], sample.masks.object[1], tracks[1], track_gaussians,
+            pairs, eye, None, camera, cfg,
+        )  # fmt: skip
+        outcomes.append((pose.numpy(), np.asarray(history)))
+    (pose_obj, hist_obj), (pose_part, hist_part) = outcomes
+    assert len(hist_obj) == len(hist_part)
+    offset = hist_obj - hist_part  # the static pixels outside the part's box: a constant
+    np.testing.assert_allclose(offset, offset[0], atol=1e-6)
+    np.testing.assert_allclose(pose_part, pose_obj, atol=1e-5)
+
+
+def project_points_np(points: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    from arthoi_bench.geometry.camera import project_points
+
+    return project_points(points, camera.K, camera.world2cam)

@@ -1,91 +1,98 @@
-"""Track re-seeding helpers (methods/arthoi/track_refresh.py): poses of parts and point visibility."""
+"""What a render shows of each part (methods/arthoi/track_refresh.py: part_coverage)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from arthoi_bench.geometry.rotations import revolute_transform
 from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
-from arthoi_bench.methods.arthoi.track_refresh import posed_means, render_depth, visible_gaussians
+from arthoi_bench.methods.arthoi.track_refresh import part_coverage
 
 K = np.array([[50.0, 0.0, 31.5], [0.0, 50.0, 23.5], [0.0, 0.0, 1.0]])
 WIDTH, HEIGHT = 64, 48
 
 
-def _plane(z: float, half_width: float, spacing: float) -> np.ndarray:
+def _plane(z: float, half_width: float, spacing: float, tilt: float = 0.0) -> np.ndarray:
+    """Centres on a plane at depth z (tilted about the vertical axis by ``tilt`` radians)."""
     xs = np.arange(-half_width, half_width + 1e-9, spacing)
     gx, gy = np.meshgrid(xs, xs * 0.75)
-    return np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)])
+    return np.column_stack([gx.ravel() * np.cos(tilt), gy.ravel(), z + gx.ravel() * np.sin(tilt)])
 
 
-def _cloud(points: np.ndarray, sigma: float) -> GaussianCloud:
+def _cloud(points: np.ndarray, sigma: float, normal_tilt: float = 0.0) -> GaussianCloud:
     n = len(points)
+    # Flat Gaussians: local z (the thin axis) is the plane's normal, turned about y by the tilt.
+    quat = [np.cos(-normal_tilt / 2), 0.0, np.sin(-normal_tilt / 2), 0.0]
     return GaussianCloud(
-        means=points, quats=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-        scales=np.tile([sigma, sigma, 1e-3], (n, 1)), opacities=np.full(n, 0.95),
-        colors=np.full((n, 3), 0.5), point_index=np.arange(n),
+        means=points, quats=np.tile(quat, (n, 1)), scales=np.tile([sigma, sigma, 1e-3], (n, 1)),
+        opacities=np.full(n, 0.95), colors=np.full((n, 3), 0.5), point_index=np.arange(n),
     )  # fmt: skip
 
 
-def test_visible_gaussians_against_a_known_depth_map() -> None:
-    depth = np.zeros((HEIGHT, WIDTH))
-    depth[:, :32] = 2.0  # a wall at 2 m on the left half, nothing on the right
-    points = np.array([
-        [-0.5, 0.0, 2.0],    # on the wall
-        [-0.5, 0.0, 2.005],  # 5 mm behind it: within the slack
-        [-0.5, 0.0, 2.5],    # behind it
-        [-0.5, 0.0, 1.5],    # in front of it
-        [0.5, 0.0, 2.0],     # where nothing is seen
-        [0.0, 0.0, -2.0],    # behind the camera
-        [5.0, 0.0, 1.0],     # outside the image
-    ])  # fmt: skip
-    visible = visible_gaussians(points, depth, K, np.eye(4), 0.01)
-    np.testing.assert_array_equal(visible, [True, True, False, True, False, False, False])
+def _behind(back: np.ndarray) -> np.ndarray:
+    """Centres of the 3-m plane behind the 2-m one (which covers |x| < 0.45, |y| < 0.34 at 3 m)."""
+    return (np.abs(back[:, 0]) < 0.4) & (np.abs(back[:, 1]) < 0.3)
 
 
-def test_render_depth_hides_a_sparse_plane_behind_another() -> None:
-    # Front plane at 2 m with centres 1.5 px apart (a centre z-buffer would have holes), back at 3 m.
-    front = _plane(2.0, 0.3, 0.06)
+def _pixels(points: np.ndarray) -> np.ndarray:
+    return np.rint(points[:, :2] / points[:, 2:3] * 50.0 + np.array([31.5, 23.5])).astype(int)
+
+
+def test_part_coverage_a_plane_hides_the_one_behind() -> None:
+    # Part 1: a plane at 2 m; part 0: a wider plane at 3 m behind it.
+    front = _plane(2.0, 0.3, 0.02)
     back = _plane(3.0, 0.9, 0.02)
-    cloud = _cloud(np.concatenate([front, back]), 0.03)
-    static = np.zeros(len(cloud), dtype=int)
-    depth = render_depth(cloud, static, np.zeros((0, 4, 4)), K, np.eye(4), WIDTH, HEIGHT)
-    visible = visible_gaussians(cloud.means, depth, K, np.eye(4), 0.05)
-    assert visible[: len(front)].mean() > 0.95  # (the outermost centres straddle the silhouette)
-    back_visible = visible[len(front) :]
-    # The front covers |x| < 0.45, |y| < 0.34 at 3 m (plus its Gaussians' footprint).
-    behind_front = (np.abs(back[:, 0]) < 0.4) & (np.abs(back[:, 1]) < 0.3)
-    beside_front = ((np.abs(back[:, 0]) > 0.6) | (np.abs(back[:, 1]) > 0.5)) & _inside(back)
-    assert not back_visible[behind_front].any()
-    assert back_visible[beside_front].mean() > 0.95
+    cloud = _cloud(np.concatenate([front, back]), 0.02)
+    part = np.concatenate([np.ones(len(front), int), np.zeros(len(back), int)])
+    coverage = part_coverage(cloud, part, np.eye(4)[None], K, np.eye(4), WIDTH, HEIGHT)
+    assert coverage.part_weight.shape == (2, HEIGHT, WIDTH)
+    seen = coverage.gaussian_weight >= 0.02  # TrackRefresher.min_weight_px
+    assert seen[: len(front)].mean() > 0.95
+    # Hidden: the back plane's centres behind the front one get (almost) no weight.
+    assert coverage.gaussian_weight[len(front) :][_behind(back)].max() < 0.01
+    behind = _behind(back)
+    beside = (np.abs(back[:, 0]) > 0.6) | (np.abs(back[:, 1]) > 0.5)
+    uv = _pixels(back)
+    inside = (uv[:, 0] >= 1) & (uv[:, 0] < WIDTH - 1) & (uv[:, 1] >= 1) & (uv[:, 1] < HEIGHT - 1)
+    assert not seen[len(front) :][behind].any()
+    assert seen[len(front) :][beside & inside].mean() > 0.95
+    # Part weights: the front plane's footprint is part 1, around it part 0; together the alpha.
+    centre = _pixels(np.array([[0.0, 0.0, 2.0]]))[0]
+    assert coverage.part_weight[1, centre[1], centre[0]] > 0.9
+    assert coverage.part_weight[0, 24, 44] > 0.9 and coverage.part_weight[1, 24, 44] < 0.01  # beside it
+    # The Gaussians' weights add up to the image's summed alpha.
+    total = coverage.part_weight.sum()
+    assert abs(coverage.gaussian_weight.sum() - total) < 1e-3 * total
 
 
-def test_render_depth_moves_the_parts() -> None:
-    front = _plane(2.0, 0.3, 0.03)
-    cloud = _cloud(front, 0.02)
-    part = np.ones(len(front), dtype=int)
-    away = np.eye(4)
-    away[2, 3] = 1.0  # one metre further
-    depth = render_depth(cloud, part, away[None], K, np.eye(4), WIDTH, HEIGHT)
-    seen = depth > 0
-    assert seen.sum() > 100
-    np.testing.assert_allclose(depth[seen], 3.0, atol=1e-3)
+def test_part_coverage_sees_a_plane_at_a_grazing_angle() -> None:
+    # A plane turned 75° from facing the camera, dense centres: most must count as seen, though a
+    # centre's neighbours along the plane are nearer than it at its own pixel.
+    tilt = np.radians(75.0)
+    plane = _plane(2.0, 0.4, 0.02, tilt=tilt)
+    cloud = _cloud(plane, 0.02, normal_tilt=tilt)
+    coverage = part_coverage(cloud, np.ones(len(plane), int), np.eye(4)[None], K, np.eye(4), WIDTH, HEIGHT)
+    uv = _pixels(plane)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < WIDTH) & (uv[:, 1] >= 0) & (uv[:, 1] < HEIGHT)
+    # Seen centres: at least as many as there are pixels the plane covers (each pixel shows one).
+    covered = int((coverage.part_weight[1] > 0.5).sum())
+    assert (coverage.gaussian_weight[inside] >= 0.02).sum() >= 0.5 * covered
+    assert covered > 50
 
 
-def test_posed_means_moves_each_part_by_its_pose() -> None:
-    rng = np.random.default_rng(0)
-    means = rng.normal(size=(9, 3))
-    part = np.array([0, 1, 2, 0, 1, 2, 0, 1, 2])
-    shift = np.eye(4)
-    shift[:3, 3] = 0.3
-    poses = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.zeros(3), 0.5), shift])
-    moved = posed_means(means, part, poses)
-    np.testing.assert_allclose(moved[part == 0], means[part == 0])
-    np.testing.assert_allclose(moved[part == 1], means[part == 1] @ poses[0][:3, :3].T)
-    np.testing.assert_allclose(moved[part == 2], means[part == 2] + 0.3)
-
-
-def _inside(points: np.ndarray) -> np.ndarray:
-    uv = points[:, :2] / points[:, 2:3] * 50.0 + np.array([31.5, 23.5])
-    pixel = np.rint(uv)
-    return (pixel[:, 0] >= 1) & (pixel[:, 0] < WIDTH - 1) & (pixel[:, 1] >= 1) & (pixel[:, 1] < HEIGHT - 1)
+def test_part_coverage_moves_the_parts_and_batches_labels() -> None:
+    # Four parts (two renders of three labels): part k is a small plane at x = 0.3 (k − 2) after its pose.
+    planes = [_plane(2.0, 0.05, 0.01) for _ in range(4)]
+    cloud = _cloud(np.concatenate(planes), 0.01)
+    part = np.concatenate([np.full(len(p), k) for k, p in enumerate(planes)])
+    poses = np.tile(np.eye(4), (3, 1, 1))
+    for k in range(1, 4):
+        poses[k - 1, 0, 3] = 0.3 * (k - 2) + (0.0 if k != 2 else 0.0)
+    poses[1, 1, 3] = 0.3  # part 2 moved down instead of sideways
+    coverage = part_coverage(cloud, part, poses, K, np.eye(4), WIDTH, HEIGHT)
+    assert coverage.part_weight.shape == (4, HEIGHT, WIDTH)
+    expected = {0: (0.0, 0.0), 1: (-0.3, 0.0), 2: (0.0, 0.3), 3: (0.3, 0.0)}
+    for k, (x, y) in expected.items():
+        u, v = _pixels(np.array([[x, y, 2.0]]))[0]
+        assert coverage.part_weight[k, v, u] > 0.9, k
+        assert coverage.part_weight[:, v, u].sum() < 1.0 + 1e-5
+    assert (coverage.gaussian_weight > 0).all()

@@ -96,6 +96,9 @@ class StageOptions:
         default=0.5, metadata={"help": "re-seed when a part keeps fewer than this fraction of its tracks"}
     )
     track_refresh_gap: int = field(default=5, metadata={"help": "frames between two re-seedings of a part"})
+    track_refresh_stride: int = field(
+        default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
+    )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
@@ -225,14 +228,19 @@ def build_cloud(
     return cloud, curve
 
 
-def loss_tracker(config: StageOptions) -> LucasKanadeTracker:
-    """The tracker of the L_tr tracks (``track_window_px``, ``_normalise_px``, ``_keyframe_stride``)."""
+def loss_tracker(config: StageOptions, keyframe_stride: int | None = None) -> LucasKanadeTracker:
+    """The tracker of the L_tr tracks (``track_window_px``, ``_normalise_px``, ``_keyframe_stride``).
+
+    Args:
+        config: options.
+        keyframe_stride: overrides ``track_keyframe_stride`` (re-seeded tracks use their own).
+    """
     from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
 
     return LucasKanadeTracker(
         win_size=config.track_window_px,
         normalise_sigma_px=config.track_normalise_px if config.track_normalise_px > 0 else None,
-        keyframe_stride=config.track_keyframe_stride,
+        keyframe_stride=config.track_keyframe_stride if keyframe_stride is None else keyframe_stride,
     )
 
 
@@ -303,7 +311,8 @@ def run_stage1_logged(
     if config.track_refresh and config.use_Ltr and binding.n_tracked:
         refresher = TrackRefresher(
             sample.video, sample.masks.object, sample.camera.K, sample.camera.world2cam, cloud,
-            np.asarray(part_of_gaussian, dtype=np.int64), loss_tracker(config), binding.tracks,
+            np.asarray(part_of_gaussian, dtype=np.int64), loss_tracker(config, config.track_refresh_stride),
+            binding.tracks,
             binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
             fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
         )  # fmt: skip

@@ -65,7 +65,11 @@ grows), so those doors end far off (docs/arthoi.md).
 
 Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
 this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
-optionally rendered at ``resolution_scale``; targets are area-resampled to the same grid.
+optionally rendered at ``resolution_scale``; targets are area-resampled to the same grid. With
+``crop_to_part`` (default) only the moving part's box (its warm start's projected Gaussians plus the margin)
+is rendered: nothing outside it depends on the part's pose, so the gradients are those of the object's
+box; the image terms are sums divided by the object box's pixel count, so the losses keep their balance
+and differ from the object-box crop by a constant.
 """
 
 from __future__ import annotations
@@ -136,6 +140,10 @@ class Stage1Config:
     )
     crop: bool = field(default=True, metadata={"help": "render only the object's box plus a margin"})
     crop_margin_px: int = field(default=8, metadata={"help": "margin around the object's box, video pixels"})
+    crop_to_part: bool = field(
+        default=True,
+        metadata={"help": "render only the moving part's box (losses still per object-box pixel)"},
+    )
     backend: str = field(default="auto", metadata={"help": "rasterizer backend: auto, torch, numba, gsplat"})
     use_La: bool = field(default=True, metadata={"help": "use the binding-pair loss L_a"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
@@ -299,13 +307,24 @@ def _crop_box(
 
 
 def _render_grid(
-    camera: Camera, target_rgb: np.ndarray, target_mask: np.ndarray, uv_hint: np.ndarray, config: Stage1Config
-) -> tuple[Tensor, int, int, Tensor, Tensor]:
+    camera: Camera,
+    target_rgb: np.ndarray,
+    target_mask: np.ndarray,
+    uv_hint: np.ndarray,
+    config: Stage1Config,
+    part_uv: np.ndarray | None = None,
+) -> tuple[Tensor, int, int, Tensor, Tensor, float]:
     """Intrinsics, size and resampled targets of the (cropped, scaled) image that the losses use.
+
+    The object's box is the target mask and ``uv_hint`` plus the margin. With ``part_uv`` (the moving
+    part's projected centres, ``crop_to_part``) only the part's box plus the margin is rendered: outside
+    it nothing depends on the part's pose. The losses divide by the object box's pixel count either way
+    (the returned ``n_pixels``), so the crop changes what is rendered, not the balance of the losses.
 
     Returns:
         K (3, 3) float64, width, height, target RGB (h, w, 3) float32 in [0, 1] already multiplied by the
-        mask, target mask (h, w) float32 in [0, 1].
+        mask, target mask (h, w) float32 in [0, 1], and ``n_pixels``: the object box's pixel count at the
+        render scale (h · w without ``part_uv``).
     """
     K = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64).clone()
     frame = np.asarray(target_rgb)
@@ -314,10 +333,15 @@ def _render_grid(
         rgb = rgb / 255.0
     mask = torch.as_tensor(np.asarray(target_mask), dtype=torch.float32)
     width, height = int(camera.width), int(camera.height)
+    n_pixels = float(width * height)
     if config.crop:
         x0, y0, x1, y1 = _crop_box(
             np.asarray(target_mask, dtype=bool), uv_hint, config.crop_margin_px, width, height
         )
+        n_pixels = float((x1 - x0) * (y1 - y0))
+        if part_uv is not None and np.isfinite(part_uv).all(axis=1).any():
+            empty = np.zeros((height, width), dtype=bool)
+            x0, y0, x1, y1 = _crop_box(empty, part_uv, config.crop_margin_px, width, height)
         # Cropping is a shift of the principal point; pixel centres stay at integers.
         K[0, 2] -= x0
         K[1, 2] -= y0
@@ -327,6 +351,7 @@ def _render_grid(
     if config.resolution_scale != 1.0:
         new_w = max(1, round(width * config.resolution_scale))
         new_h = max(1, round(height * config.resolution_scale))
+        n_pixels *= (new_w / width) * (new_h / height)
         sx, sy = new_w / width, new_h / height
         # With pixel centres at integers, pixel i covers [i − ½, i + ½): x' = (x + ½)·s − ½.
         K[0, 0] *= sx
@@ -339,7 +364,9 @@ def _render_grid(
         )
         rgb, mask = resized[..., :3].contiguous(), resized[..., 3].contiguous()
         width, height = new_w, new_h
-    return K, width, height, rgb, mask
+    if not config.crop or part_uv is None:
+        n_pixels = float(width * height)
+    return K, width, height, rgb, mask, n_pixels
 
 
 # ------------------------------------------------------------------------------------------ one frame
@@ -398,7 +425,10 @@ def optimise_frame(
     moved_start[dyn] = moved_start[dyn] @ start[:3, :3].T + start[:3, 3]
     centroid = moved_start[dyn].mean(dim=0) if bool(dyn.any()) else moved_start.mean(dim=0)
     uv_hint = _project(moved_start, world2cam, k_full).numpy()
-    K, width, height, rgb_target, mask_target = _render_grid(camera, target_rgb, target_mask, uv_hint, config)
+    part_uv = uv_hint[dyn.numpy()] if config.crop_to_part else None
+    K, width, height, rgb_target, mask_target, n_pixels = _render_grid(
+        camera, target_rgb, target_mask, uv_hint, config, part_uv
+    )
 
     # Tracks: keep the finite ones bound to at least one dynamic Gaussian.
     track_ok = None
@@ -463,11 +493,11 @@ def optimise_frame(
             backend=config.backend,
         )  # type: ignore[arg-type]
         # RGB only inside the observed mask (background and occluders say nothing about the object's
-        # colour); the silhouette term covers the object's extent. Both are means over the crop.
+        # colour); the silhouette term covers the object's extent. Both are means over the object's box
+        # (sums over the rendered crop divided by the box's pixel count, see _render_grid).
         silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
-        loss = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).mean() + config.beta_silhouette * (
-            (silhouette - mask_target) ** 2
-        ).mean()
+        photometric = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).sum() / (3 * n_pixels)
+        loss = photometric + config.beta_silhouette * ((silhouette - mask_target) ** 2).sum() / n_pixels
         if pairs_ok is not None:
             pairs, dyn_rest, static_rest, rest = pairs_ok
             moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]

@@ -11,8 +11,21 @@ drifts (median 6–13 px off at the end on both two-door cabinets).
 frame t + 1 fall below ``fraction`` of what it had at its last seeding gets new points detected on it at
 frame t, bound to the part's Gaussians *visible at frame t under the estimated pose*, and tracked on to
 the last frame. The binding inherits the estimate's error at t (this is drift, like any re-seeded
-tracker) but it never lets a part go without tracks. Visibility is a depth test against a render of all
-Gaussians at their frame-t poses (:func:`render_depth`, :func:`visible_gaussians`).
+tracker) but it never lets a part go without tracks. Where each part is seen, and which of its Gaussians
+are, comes from a render of all Gaussians at their frame-t poses (:func:`part_coverage`): points are
+detected where the part's blending weight is at least ½ (inside the observed object mask) and bound to
+Gaussians that show in the render.
+
+The re-seeded tracks step frame to frame (``StageOptions.track_refresh_stride`` = 1), unlike the frame-0
+tracks (stride 10): they only have to last until the next re-seeding, and long steps lose them where a part
+turns fast (re-seeded at frame 49 on the two-door cabinet, 189 of 195 were lost by frame 54 with
+stride 10). Measured on the two two-door cabinets (mean / max rotation error per door, °): without
+re-seeding 11.7 / 177.3 pooled over the sample's doors on the two-door cabinet (one door lost) and 10.9 /
+79.3 on the hinge cabinet; with it 1.05 / 3.96 and 2.14 / 8.73 (two-door cabinet), 6.97 / 21.7 and 5.31 /
+15.9 (hinge cabinet). The hinge cabinet's doors still lag: small in the image, a further 5° about the
+hinge moves their points by 1.4–3 px (median), so a track error of 2 px is several degrees, and each
+re-seeding binds at the lagging estimate (the error is about the hinge axis, an under-rotation, not off
+it). A depth-threshold visibility test was tried first and failed on the doors seen at a grazing angle.
 
 Frames: canonical = world at frame 0; a part pose maps canonical to world at t; the camera is static
 (``world2cam``), so a world point at frame t projects with the frame-0 camera.
@@ -26,64 +39,30 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from arthoi_bench.geometry.camera import project_points
-from arthoi_bench.geometry.rotations import apply_transform
 from arthoi_bench.methods.common.point_tracking import PointTracker, sample_track_points
 
 if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
-__all__ = ["TrackRefresher", "posed_means", "render_depth", "visible_gaussians"]
+__all__ = ["PartCoverage", "TrackRefresher", "part_coverage"]
 
 
-def posed_means(means: np.ndarray, part_of_gaussian: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Gaussian centres at frame t: part k's centres moved by ``poses[k − 1]``, part 0 left as is.
+@dataclass(frozen=True)
+class PartCoverage:
+    """What a render of the Gaussians shows of each part.
 
-    Args:
-        means: (N, 3) canonical centres, metres.
-        part_of_gaussian: (N,) int part, 0 static, 1 … K moving.
-        poses: (K, 4, 4) canonical → world transforms of the moving parts at t.
-
-    Returns:
-        (N, 3) world centres at t, metres.
+    Attributes:
+        part_weight: (K + 1, H, W) blending weight of each part's Gaussians per pixel (part 0 static);
+            summed over the parts it is the render's alpha.
+        gaussian_weight: (N,) each Gaussian's total blending weight over the image, in pixels: about the
+            number of pixels it shows its colour in; 0 for a Gaussian hidden behind others.
     """
-    moved = np.array(means, dtype=np.float64, copy=True)
-    for k, pose in enumerate(np.asarray(poses, dtype=np.float64), start=1):
-        on_part = part_of_gaussian == k
-        moved[on_part] = apply_transform(pose, moved[on_part])
-    return moved
+
+    part_weight: np.ndarray
+    gaussian_weight: np.ndarray
 
 
-def visible_gaussians(
-    means_world: np.ndarray, depth: np.ndarray, K: np.ndarray, world2cam: np.ndarray, tolerance_m: float
-) -> np.ndarray:
-    """Which Gaussian centres lie on the surface a depth map shows.
-
-    A centre is visible when it is in front of the camera, projects inside the image onto a pixel with
-    depth, and is at most ``tolerance_m`` behind that depth. With the alpha-normalised depth of a render
-    of the same Gaussians (:func:`render_depth`) this is a z-buffer test that has no holes: the
-    Gaussians' footprints cover the gaps between their centres, which a z-buffer of the centres would not.
-
-    Args:
-        means_world: (N, 3) centres, world metres.
-        depth: (H, W) camera-z depth, metres, 0 (or non-finite) where nothing is seen.
-        K: (3, 3) intrinsics, pixels.
-        world2cam: (4, 4) extrinsics.
-        tolerance_m: depth slack, metres (less than the thickness of the thinnest part).
-
-    Returns:
-        (N,) bool.
-    """
-    height, width = depth.shape
-    uv, z = project_points(np.asarray(means_world, dtype=np.float64), K, world2cam)
-    pixel = np.rint(np.nan_to_num(uv, nan=-1.0)).astype(np.int64)
-    inside = (z > 0) & (pixel[:, 0] >= 0) & (pixel[:, 0] < width)
-    inside &= (pixel[:, 1] >= 0) & (pixel[:, 1] < height)
-    surface = np.zeros(len(z))
-    surface[inside] = np.nan_to_num(depth[pixel[inside, 1], pixel[inside, 0]], nan=0.0)
-    return inside & (surface > 0) & (z <= surface + tolerance_m)
-
-
-def render_depth(
+def part_coverage(
     cloud: GaussianCloud,
     part_of_gaussian: np.ndarray,
     poses: np.ndarray,
@@ -92,8 +71,15 @@ def render_depth(
     width: int,
     height: int,
     backend: str = "auto",
-) -> np.ndarray:
-    """Alpha-normalised depth of the Gaussians with the moving parts at ``poses``, 0 where alpha < ½.
+) -> PartCoverage:
+    """Render the Gaussians, moving parts at ``poses``, with one-hot part colours; read what is seen.
+
+    The rendered colour of a pixel is then its blending weight per part, and the gradient of the summed
+    image with respect to a Gaussian's colour is that Gaussian's blending weight summed over the pixels
+    (front-to-back compositing gives a hidden Gaussian none). This is an occlusion test without a depth
+    threshold: a z-buffer test against the rendered depth fails on surfaces seen at a grazing angle,
+    where a centre's neighbours along the surface are nearer than it at its own pixel (on the hinge
+    cabinet's doors at 60–70°, half of the visible Gaussians failed a 1 cm threshold).
 
     Args:
         cloud: canonical Gaussians.
@@ -106,28 +92,37 @@ def render_depth(
         backend: rasterizer backend.
 
     Returns:
-        (H, W) camera-z depth, metres.
+        The per-part weights per pixel and the per-Gaussian weights.
     """
     import torch
 
     from arthoi_bench.render.gaussians import rasterize, transform_gaussians
 
-    means = torch.as_tensor(cloud.means, dtype=torch.float32)
-    quats = torch.as_tensor(cloud.quats, dtype=torch.float32)
-    for k, pose in enumerate(np.asarray(poses), start=1):
-        on_part = torch.as_tensor(np.asarray(part_of_gaussian) == k)
-        means, quats = transform_gaussians(means, quats, torch.as_tensor(pose, dtype=torch.float32), on_part)
-
     def f32(array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.asarray(array), dtype=torch.float32)
 
-    with torch.no_grad():
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    n_labels = int(part.max()) + 1 if len(part) else 1
+    means, quats = f32(cloud.means), f32(cloud.quats)
+    for k, pose in enumerate(np.asarray(poses), start=1):
+        means, quats = transform_gaussians(means, quats, f32(pose), torch.as_tensor(part == k))
+    part_weight = np.zeros((n_labels, height, width))
+    gaussian_weight = np.zeros(len(part))
+    for first in range(0, n_labels, 3):  # three labels per render (RGB)
+        labels = np.arange(first, min(first + 3, n_labels))
+        colours = torch.zeros(len(part), 3)
+        for channel, label in enumerate(labels):
+            colours[torch.as_tensor(part == label), channel] = 1.0
+        colours.requires_grad_(True)
         out = rasterize(
-            means, quats, f32(cloud.scales), f32(cloud.opacities), f32(cloud.colors), f32(world2cam), f32(K),
+            means, quats, f32(cloud.scales), f32(cloud.opacities), colours, f32(world2cam), f32(K),
             width, height, backend=backend,
         )  # fmt: skip
-    depth = out.depth.numpy().astype(np.float64)
-    return np.where(out.alpha.numpy() >= 0.5, depth, 0.0)
+        (grad,) = torch.autograd.grad(out.rgb.sum(), colours)
+        part_weight[labels] = out.rgb.detach().numpy()[..., : len(labels)].transpose(2, 0, 1)
+        in_batch = np.isin(part, labels)
+        gaussian_weight[in_batch] = grad.numpy()[in_batch, 0]  # every channel carries the same weight
+    return PartCoverage(part_weight, gaussian_weight)
 
 
 @dataclass
@@ -151,8 +146,10 @@ class TrackRefresher:
         fraction: re-seed when a part's live tracks at t + 1 fall below this fraction of the count at its
             last seeding.
         min_gap: frames between two re-seedings of one part, at least.
-        tolerance_m: depth slack of :func:`visible_gaussians`, metres.
-        backend: rasterizer backend of :func:`render_depth`.
+        min_weight_px: a Gaussian counts as seen when its blending weight over the image
+            (:func:`part_coverage`) is at least this, pixels. Behind an opaque surface a Gaussian gets
+            under 0.015; on a surface seen with up to about nine centres per pixel, more than 0.02.
+        backend: rasterizer backend of :func:`part_coverage`.
         min_distance_px: smallest distance between detected points, pixels.
         n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part.
     """
@@ -170,7 +167,7 @@ class TrackRefresher:
     match_px: float = 1.5
     fraction: float = 0.5
     min_gap: int = 5
-    tolerance_m: float = 0.01
+    min_weight_px: float = 0.02
     min_distance_px: float = 2.0
     backend: str = "auto"
 
@@ -217,17 +214,21 @@ class TrackRefresher:
         if not due:
             return None
         height, width = self.object_masks.shape[1:3]
-        world = posed_means(self.cloud.means, self.part_of_gaussian, poses)
-        depth = render_depth(
+        coverage = part_coverage(
             self.cloud, self.part_of_gaussian, poses, self.K, self.world2cam, width, height, self.backend
         )
-        visible = visible_gaussians(world, depth, self.K, self.world2cam, self.tolerance_m)
-        uv, _ = project_points(world, self.K, self.world2cam)
+        means = self.cloud.means.copy()
+        for k, pose in enumerate(np.asarray(poses), start=1):
+            on_part = self.part_of_gaussian == k
+            means[on_part] = means[on_part] @ pose[:3, :3].T + pose[:3, 3]
+        uv, _ = project_points(means, self.K, self.world2cam)
         added = False
         for k in due:
             self._last_seed[k - 1] = t
-            candidates = np.flatnonzero(visible & (self.part_of_gaussian == k))
-            new = self._seed(t, k, uv, candidates)
+            region = (coverage.part_weight[k] >= 0.5) & np.asarray(self.object_masks[t], dtype=bool)
+            seen = coverage.gaussian_weight >= self.min_weight_px
+            candidates = np.flatnonzero(seen & (self.part_of_gaussian == k))
+            new = self._seed(t, region, uv, candidates)
             self._baseline[k - 1] = live[k - 1] + new
             if new:
                 self.n_refreshed[k - 1] += 1
@@ -235,21 +236,12 @@ class TrackRefresher:
                 added = True
         return (self.tracks, self.track_gaussians) if added else None
 
-    def _seed(self, t: int, k: int, uv: np.ndarray, candidates: np.ndarray) -> int:
-        """Detect, bind and track new points on part k from frame t; returns how many were added."""
-        import cv2
-
+    def _seed(self, t: int, region: np.ndarray, uv: np.ndarray, candidates: np.ndarray) -> int:
+        """Detect points in ``region`` at frame t, bind them to ``candidates``, track them on; how many."""
         from arthoi_bench.methods.arthoi.flow_segmentation import map_tracks_to_gaussians
 
-        if len(candidates) == 0:
+        if len(candidates) == 0 or not region.any():
             return 0
-        height, width = self.object_masks.shape[1:3]
-        pixel = np.rint(uv[candidates]).astype(np.int64)
-        inside = (pixel[:, 0] >= 0) & (pixel[:, 0] < width) & (pixel[:, 1] >= 0) & (pixel[:, 1] < height)
-        region = np.zeros((height, width), dtype=np.uint8)
-        region[pixel[inside, 1], pixel[inside, 0]] = 1
-        region = cv2.morphologyEx(region, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)
-        region &= np.asarray(self.object_masks[t], dtype=bool)
         points = sample_track_points(region, self.video[t], self.n_points, min_distance=self.min_distance_px)
         if len(points) == 0:
             return 0
