@@ -386,3 +386,92 @@ def test_anny_phenotype_and_errors(anny_body):
 
 def test_anny_model_is_built_once_per_process(anny_body):
     assert get_body_model("anny").assets is anny_body.assets
+
+
+# ------------------------------------------------------------------------------------------------- GVHMR
+def _gvhmr_file(path, incam: dict, global_: dict, batch_axis: bool = False) -> None:
+    import torch
+
+    def group(params: dict) -> dict:
+        out = {k: torch.tensor(v, dtype=torch.float32) for k, v in params.items()}
+        if batch_axis:
+            out["body_pose"] = out["body_pose"][None]
+        return out
+
+    torch.save({"smpl_params_incam": group(incam), "smpl_params_global": group(global_),
+                "K_fullimg": torch.eye(3).repeat(len(incam["transl"]), 1, 1)}, path)  # fmt: skip
+
+
+def _gvhmr_params(n_frames: int, seed: int) -> dict:
+    rng = np.random.default_rng(seed)
+    params = _smplx_params(n_frames, seed)
+    params.pop("left_hand_pose")
+    params["betas"] = np.tile(rng.normal(size=10) * 0.5, (n_frames, 1))
+    return params
+
+
+def test_gvhmr_incam_prior_lands_where_the_camera_sees_it(smplx_body, synthetic_smplx, tmp_path):
+    from arthoi_bench.body.gvhmr import load_gvhmr_prior
+    from arthoi_bench.geometry.rotations import apply_transform
+    from arthoi_bench.render.raycast import look_at
+
+    incam, global_ = _gvhmr_params(4, 1), _gvhmr_params(4, 2)
+    _gvhmr_file(tmp_path / "hmr4d_results.pt", incam, global_, batch_axis=True)
+    world2cam = look_at(eye=(2.0, -3.0, 1.5), target=(0.0, 0.0, 0.9), up=(0.0, 0.0, 1.0))
+    path, model_dir = tmp_path / "hmr4d_results.pt", synthetic_smplx["dir"]
+    prior = load_gvhmr_prior(path, world2cam, n_frames=4, model_dir=model_dir)
+    assert prior.body_model == "smplx" and prior.foot_contacts is None
+    betas = {"betas": incam["betas"][0]}
+    params32 = {k: np.asarray(v, np.float32).astype(np.float64) for k, v in incam.items() if k != "betas"}
+    vertices_cam, joints_cam = smplx_body.forward(params32, betas)
+    vertices_world, joints_world = smplx_body.forward(dict(prior.params), dict(prior.constants))
+    cam2world = np.linalg.inv(world2cam)
+    expected = apply_transform(cam2world, joints_cam.reshape(-1, 3)).reshape(joints_cam.shape)
+    np.testing.assert_allclose(joints_world, expected, atol=1e-5)
+    np.testing.assert_allclose(prior.constants["betas"], np.float32(incam["betas"][0]), atol=1e-6)
+    # The global parameters: y-up -> z-up only.
+    prior_g = load_gvhmr_prior(tmp_path / "hmr4d_results.pt", model_dir=synthetic_smplx["dir"])
+    params_g = {k: np.asarray(v, np.float32).astype(np.float64) for k, v in global_.items() if k != "betas"}
+    _, joints_y = smplx_body.forward(params_g, {"betas": global_["betas"][0]})
+    _, joints_z = smplx_body.forward(dict(prior_g.params), dict(prior_g.constants))
+    np.testing.assert_allclose(joints_z, y_up_to_z_up(joints_y), atol=1e-5)
+
+
+def test_gvhmr_bad_files_name_the_file_and_field(synthetic_smplx, tmp_path):
+    import torch
+
+    from arthoi_bench.body.gvhmr import load_gvhmr_prior
+
+    def load(doc, **kwargs):
+        path = tmp_path / "r.pt"
+        torch.save(doc, path)
+        return load_gvhmr_prior(path, model_dir=synthetic_smplx["dir"], **kwargs)
+
+    good = _gvhmr_params(3, 0)
+    tensors = {k: torch.tensor(v) for k, v in good.items()}
+    with pytest.raises(ValidationError, match="no such GVHMR result"):
+        load_gvhmr_prior(tmp_path / "missing.pt")
+    with pytest.raises(ValidationError, match="no 'smpl_params_global'"):
+        load({"smpl_params_incam": tensors})
+    with pytest.raises(ValidationError, match="smpl_params_global.transl' is missing"):
+        load({"smpl_params_global": {k: v for k, v in tensors.items() if k != "transl"}})
+    with pytest.raises(ValidationError, match="smpl_params_global.body_pose"):
+        load({"smpl_params_global": {**tensors, "body_pose": torch.zeros(3, 62)}})
+    with pytest.raises(ValidationError, match="smpl_params_global.betas"):
+        load({"smpl_params_global": {**tensors, "betas": torch.full((3, 10), float("nan"))}})
+    with pytest.raises(ValidationError, match="3 frames, the video 5"):
+        load({"smpl_params_global": tensors}, n_frames=5)
+    with pytest.raises(ValidationError, match="need the sample's camera"):
+        load({"smpl_params_global": tensors}, frame="incam")
+    (tmp_path / "junk.pt").write_bytes(b"not a torch file")
+    with pytest.raises(ValidationError, match="junk.pt: not a readable GVHMR result"):
+        load_gvhmr_prior(tmp_path / "junk.pt")
+    # Objects that would run code on unpickling are refused (weights_only).
+    torch.save({"smpl_params_global": tensors, "evil": _Unsafe()}, tmp_path / "evil.pt")
+    with pytest.raises(ValidationError, match="evil.pt: not a readable GVHMR result"):
+        load_gvhmr_prior(tmp_path / "evil.pt")
+
+
+class _Unsafe:
+    def __reduce__(self):
+        return (print, ("this must never run",))

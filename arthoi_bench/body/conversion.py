@@ -1,8 +1,9 @@
 """Conversions into the toolkit's body conventions: the y-up → z-up frame change and SMPL-X joint layouts.
 
 This is the one place for the y-up → z-up change (docs/conventions.md): points with :func:`y_up_to_z_up`,
-SMPL-X root parameters with :func:`smplx_params_y_up_to_z_up`. Loaders and adapters call these; the body
-models and metrics assume z-up.
+SMPL-X root parameters with :func:`smplx_params_y_up_to_z_up` (and any rigid change of frame, e.g. camera →
+world, with :func:`smplx_params_rigid_transform`). Loaders and adapters call these; the body models and
+metrics assume z-up.
 
 SMPL-X joint layouts (indices from ``smplx.joint_names.JOINT_NAMES`` of smplx 0.1.28, whose order is the
 output of ``smplx.SMPLX.forward``: the 55 ``J_regressor`` joints, then the vertex keypoints that
@@ -52,39 +53,67 @@ def y_up_to_z_up(points: np.ndarray) -> np.ndarray:
     return np.asarray(points) @ Y_UP_TO_Z_UP.T
 
 
-def smplx_params_y_up_to_z_up(
-    global_orient: np.ndarray, transl: np.ndarray, pelvis_rest: np.ndarray
+def smplx_params_rigid_transform(
+    global_orient: np.ndarray,
+    transl: np.ndarray,
+    pelvis_rest: np.ndarray,
+    rotation: np.ndarray,
+    translation: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """SMPL-X root parameters that put the body where :func:`y_up_to_z_up` would move its y-up output.
+    """SMPL-X root parameters of the same body moved by the rigid transform ``x ↦ R x + c``.
 
     SMPL-X rotates the body about its rest pelvis ``J0`` (which depends on the shape), not about the origin:
-    ``v = R_g (v_local − J0) + J0 + t``. Rotating the output by ``R`` (:data:`Y_UP_TO_Z_UP`) therefore needs
-    ``R_g' = R R_g`` and ``t' = R (t + J0) − J0``; the pose, shape and hands are unchanged.
+    ``v = R_g (v_local − J0) + J0 + t``. Moving the output by ``(R, c)`` therefore needs ``R_g' = R R_g``
+    and ``t' = R (t + J0) + c − J0``; the pose, shape and hands are unchanged.
 
     Args:
-        global_orient: (T, 3) axis-angle root orientation (radians), y-up.
-        transl: (T, 3) root translation (metres), y-up.
+        global_orient: (T, 3) axis-angle root orientation (radians) in the source frame.
+        transl: (T, 3) root translation (metres) in the source frame.
         pelvis_rest: (3,) or (T, 3) the rest pelvis ``J0`` for the sequence's betas (and expression), in
             the model's own frame (:meth:`arthoi_bench.body.smplx_model.SMPLXBody.rest_pelvis`).
+        rotation: (3, 3) the rotation R (source → target axes).
+        translation: (3,) the offset c, metres; None is zero.
 
     Returns:
-        ``(global_orient, transl)`` for the z-up world, (T, 3) each.
+        ``(global_orient, transl)`` in the target frame, (T, 3) each.
 
     Raises:
         ValidationError: bad shapes.
     """
-    where = "smplx_params_y_up_to_z_up"
+    where = "smplx_params_rigid_transform"
     sizes: dict[str, int] = {}
     global_orient = check_array(where, "global_orient", np.asarray(global_orient), ("T", 3), "f", sizes)
     transl = check_array(where, "transl", np.asarray(transl), ("T", 3), "f", sizes)
+    rotation = check_array(where, "rotation", np.asarray(rotation), (3, 3), "f")
+    offset = np.zeros(3)
+    if translation is not None:
+        offset = check_array(where, "translation", np.asarray(translation), (3,), "f")
     pelvis_rest = np.asarray(pelvis_rest, dtype=np.float64)
     if pelvis_rest.shape not in ((3,), (sizes["T"], 3)):
         raise ValidationError(
             f"{where}: field 'pelvis_rest' has shape {pelvis_rest.shape}, expected (3,) or (T, 3)"
         )
-    rot = Rotation.from_matrix(Y_UP_TO_Z_UP) * Rotation.from_rotvec(global_orient.astype(np.float64))
-    transl_z = (transl + pelvis_rest) @ Y_UP_TO_Z_UP.T - pelvis_rest
-    return rot.as_rotvec(), transl_z
+    rot = Rotation.from_matrix(rotation) * Rotation.from_rotvec(global_orient.astype(np.float64))
+    moved = (transl + pelvis_rest) @ np.asarray(rotation, dtype=np.float64).T + offset - pelvis_rest
+    return rot.as_rotvec(), moved
+
+
+def smplx_params_y_up_to_z_up(
+    global_orient: np.ndarray, transl: np.ndarray, pelvis_rest: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """SMPL-X root parameters that put the body where :func:`y_up_to_z_up` would move its y-up output.
+
+    :func:`smplx_params_rigid_transform` with ``R`` = :data:`Y_UP_TO_Z_UP` (``t' = R (t + J0) − J0``).
+
+    Args:
+        global_orient: (T, 3) axis-angle root orientation (radians), y-up.
+        transl: (T, 3) root translation (metres), y-up.
+        pelvis_rest: (3,) or (T, 3) the rest pelvis ``J0`` in the model's own frame.
+
+    Returns:
+        ``(global_orient, transl)`` for the z-up world, (T, 3) each.
+    """
+    return smplx_params_rigid_transform(global_orient, transl, pelvis_rest, Y_UP_TO_Z_UP)
 
 
 def smplx_joints_to_canonical(joints: np.ndarray, up_axis: str = "z") -> np.ndarray:
@@ -124,6 +153,7 @@ __all__ = [
     "SMPLX_CANONICAL_INDEX",
     "Y_UP_TO_Z_UP",
     "smplx_joints_to_canonical",
+    "smplx_params_rigid_transform",
     "smplx_params_y_up_to_z_up",
     "y_up_to_z_up",
 ]
