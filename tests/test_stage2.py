@@ -121,3 +121,127 @@ def test_losses_have_known_values_and_gradients() -> None:
     assert loss.item() == pytest.approx(0.006)
     loss.backward()
     np.testing.assert_allclose(hand.grad[0, 0].numpy(), [1.0, 0.0, 0.0])  # pushed away from the point
+
+
+# ------------------------------------------------------------------------------------------ optimisation
+def _rodrigues(omega: torch.Tensor) -> torch.Tensor:
+    """(..., 3) axis-angle → (..., 3, 3)."""
+    theta = omega.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    k = omega / theta
+    kx, ky, kz = k.unbind(-1)
+    zero = torch.zeros_like(kx)
+    skew = torch.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], dim=-1).reshape(*k.shape[:-1], 3, 3)
+    eye = torch.eye(3, dtype=omega.dtype).expand_as(skew)
+    s, c = torch.sin(theta)[..., None], torch.cos(theta)[..., None]
+    return eye + s * skew + (1 - c) * skew @ skew
+
+
+REST = np.random.default_rng(0).normal(scale=0.3, size=(28, 3))
+SHOULDER, WRIST, LEFT_FOOT = 17, 21, 10
+
+
+def _toy_body(params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Joints = root pose applied to REST, the right wrist turned about the shoulder by pose[:, 0]."""
+    rest = torch.as_tensor(REST)
+    local = rest.expand(params["transl"].shape[0], -1, -1).clone()
+    arm = _rodrigues(params["pose"][:, 0])
+    wrist = (arm @ (rest[WRIST] - rest[SHOULDER])[:, None])[..., 0] + rest[SHOULDER]
+    local = torch.cat([local[:, :WRIST], wrist[:, None], local[:, WRIST + 1 :]], dim=1)
+    root = _rodrigues(params["global_orient"])
+    joints = local @ root.transpose(1, 2) + params["transl"][:, None]
+    return joints, joints  # vertices = joints
+
+
+def _toy_prior(n_frames: int) -> dict:
+    return {
+        "transl": np.tile([0.0, 0.0, 1.0], (n_frames, 1)),
+        "global_orient": np.zeros((n_frames, 3)),
+        "pose": np.full((n_frames, 1, 3), 1e-3),
+    }
+
+
+def _problem(targets, foot_contacts=None, prior=None, n_frames: int = 20):
+    from arthoi_bench.methods.arthoi.stage2 import Stage2Problem
+
+    return Stage2Problem(
+        body=_toy_body, prior=prior or _toy_prior(n_frames), root_names=("transl", "global_orient"),
+        targets=targets, foot_vertices={"left_foot": np.array([LEFT_FOOT]), "right_foot": np.array([11])},
+        foot_contacts=foot_contacts, hand_vertices=np.array([WRIST]),
+    )  # fmt: skip
+
+
+def _wrist_targets(frames: np.ndarray, angle: float):
+    from arthoi_bench.methods.arthoi.stage2 import ContactTargets
+
+    rot = _rodrigues(torch.tensor([0.0, 0.0, angle], dtype=torch.float64)).numpy()
+    wrist = rot @ (REST[WRIST] - REST[SHOULDER]) + REST[SHOULDER] + [0.0, 0.0, 1.0]
+    return ContactTargets(frames, np.full(len(frames), WRIST), np.tile(wrist, (len(frames), 1)),
+                          np.isin(np.arange(20), frames))  # fmt: skip
+
+
+def test_stage2_pulls_the_hand_to_its_contact_targets_and_keeps_the_rest() -> None:
+    from arthoi_bench.methods.arthoi.stage2 import Stage2Config, run_stage2
+
+    frames = np.arange(6, 14)
+    targets = _wrist_targets(frames, 0.4)
+    config = Stage2Config(iterations=400, batch_frames=8, lr_pose=2e-2, lr_root=1e-3, use_Lr=False)
+    refined, history = run_stage2(_problem(targets), config)
+    joints, _ = _toy_body({k: torch.as_tensor(v) for k, v in refined.items()})
+    error = np.linalg.norm(joints[frames, WRIST].detach().numpy() - targets.targets, axis=1)
+    # The targets switch on at frame 6: L_s (λ_s = λ_k) smooths that step over a few frames.
+    assert error.mean() < 0.01 and error.max() < 0.02, error
+    prior_joints, _ = _toy_body({k: torch.as_tensor(v) for k, v in _toy_prior(20).items()})
+    others = [j for j in range(28) if j != WRIST]
+    drift = np.linalg.norm((joints - prior_joints)[:, others].detach().numpy(), axis=-1)
+    assert drift.mean() < 0.01 and drift.max() < 0.02  # the arm reaches (16 cm), the root barely moves
+    assert np.isfinite(history).all() and history[-1] < history[0]
+    # Without L_k the hand stays where the prior put it.
+    free, _ = run_stage2(_problem(targets), Stage2Config(iterations=50, use_Lk=False, use_Lr=False))
+    np.testing.assert_allclose(free["pose"], _toy_prior(20)["pose"], atol=1e-6)
+
+
+def test_stage2_holds_a_planted_foot_still() -> None:
+    from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, run_stage2
+
+    prior = _toy_prior(20)
+    rng = np.random.default_rng(1)
+    prior["transl"][:, :2] += rng.normal(scale=0.01, size=(20, 2))  # the prior's body jitters sideways
+    contacts = np.ones((20, 2), bool)
+    none = ContactTargets(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(20, bool))
+    config = Stage2Config(iterations=300, batch_frames=0, lr_root=2e-3, use_Lr=False, use_Ls=False)
+    refined, _ = run_stage2(_problem(none, contacts, prior), config)
+    before = np.linalg.norm(np.diff(prior["transl"][:, :2], axis=0), axis=1).mean()
+    after = np.linalg.norm(np.diff(refined["transl"][:, :2], axis=0), axis=1).mean()
+    assert after < 0.5 * before, (before, after)
+
+
+def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    n_frames, height, width = 6, 96, 128
+    angles = np.radians([0.0, 0.0, 2.0, 4.0, 6.0, 6.0])
+    transforms = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.2, 0.0, 1.0]), a)
+                           for a in angles])[None]  # fmt: skip
+    # A door sheet at z = 1 m in front of the camera; the hand joint (index 3) hovers over its centre.
+    xs = np.linspace(-0.2, 0.2, 41)
+    gx, gy = np.meshgrid(xs, xs)
+    door = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.0)])
+    joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))  # joints away from the door...
+    joints[:, 3] = [0.05, 0.0, 0.95]  # ...but the hand, over its centre
+    silhouette = np.zeros((n_frames, height, width), bool)
+    silhouette[:, 20:76, 40:88] = True
+    human = np.zeros_like(silhouette)
+    human[:, 40:60, 60:80] = True
+    observed = silhouette & ~human
+
+    def dynamic(t: int) -> np.ndarray:
+        T = transforms[0, t]
+        return door @ T[:3, :3].T + T[:3, 3]
+
+    out = derive_contact_targets(joints, human, observed, silhouette, dynamic, transforms, K, np.eye(4),
+                                 np.array([3, 4]))  # fmt: skip
+    assert out.contact_frames.all()  # frames 2-4 move; the 5-frame max-pooling covers the rest
+    assert set(out.frames.tolist()) == set(range(n_frames)) and set(out.joints.tolist()) == {3}
+    for t, target in zip(out.frames, out.targets, strict=True):
+        surface = dynamic(int(t))
+        assert np.linalg.norm(surface - target, axis=1).min() < 0.011  # on the door, 1 cm toward the camera

@@ -21,6 +21,8 @@ camera is static. Tensors are torch float64 unless stated.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,15 +33,20 @@ if TYPE_CHECKING:
     from torch import Tensor
 
 __all__ = [
+    "ContactTargets",
+    "Stage2Config",
+    "Stage2Problem",
     "assign_contact_joints",
     "collision_loss",
     "contact_frames",
     "contact_intervals",
     "contact_region",
+    "derive_contact_targets",
     "foot_sliding_loss",
     "kinematic_loss",
     "lift_contacts",
     "prior_loss",
+    "run_stage2",
     "smoothness_loss",
 ]
 
@@ -294,3 +301,198 @@ def collision_loss(hand_vertices: Tensor, object_points: Tensor, delta_m: float 
         object_points = object_points[None].expand(hand_vertices.shape[0], -1, -1)
     distance = torch.cdist(hand_vertices, object_points)
     return torch.clamp(delta_m - distance, min=0.0).sum()
+
+
+# ------------------------------------------------------------------------------------------ optimisation
+@dataclass(frozen=True)
+class Stage2Config:
+    """Settings of Stage II (loss weights: the paper's §4 values; λ_r^h = 1).
+
+    The paper runs 1000 full-batch iterations on a GPU. On a CPU each iteration here is one window of
+    ``batch_frames`` consecutive frames (drawn with the run's seed), so the body model is evaluated on a
+    fraction of the video per step; the windows cover every frame many times over.
+    """
+
+    iterations: int = field(default=300, metadata={"help": "Stage II Adam iterations"})
+    batch_frames: int = field(default=16, metadata={"help": "consecutive frames per iteration (0: all)"})
+    lr_pose: float = field(default=1e-3, metadata={"help": "Adam lr of the joint rotations, radians"})
+    lr_root: float = field(
+        default=1e-3, metadata={"help": "Adam lr of root rotation (rad) and translation (m)"}
+    )
+    lambda_k: float = field(default=1e4, metadata={"help": "weight λ_k of the kinematic (contact) loss"})
+    lambda_p: float = field(default=1.0, metadata={"help": "weight λ_p of the prior loss"})
+    lambda_fs: float = field(default=10.0, metadata={"help": "weight λ_fs of the foot-sliding loss"})
+    lambda_s: float = field(default=1e4, metadata={"help": "weight λ_s of the smoothness loss"})
+    lambda_c: float = field(default=1e5, metadata={"help": "weight λ_c of the collision loss"})
+    lambda_r: float = field(default=1.0, metadata={"help": "weight of L_r^h (per-frame means over the crop)"})
+    beta_silhouette: float = field(default=0.1, metadata={"help": "β^h of the human silhouette term"})
+    eta_root: float = field(default=1.0, metadata={"help": "η: prior weight of the root parameters"})
+    collision_delta_m: float = field(default=0.01, metadata={"help": "δ of the collision hinge, metres"})
+    use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
+    use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
+    use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ContactTargets:
+    """3D contact targets K_j(t) (paper, Stage II steps 1–4).
+
+    Attributes:
+        frames: (n,) int frame of each target.
+        joints: (n,) int canonical joint index of each target.
+        targets: (n, 3) world metres.
+        contact_frames: (T,) bool frames where the object articulates.
+    """
+
+    frames: np.ndarray
+    joints: np.ndarray
+    targets: np.ndarray
+    contact_frames: np.ndarray
+
+
+def derive_contact_targets(
+    prior_joints: np.ndarray,
+    human_masks: np.ndarray,
+    object_masks: np.ndarray,
+    object_silhouettes: np.ndarray,
+    dynamic_points: Callable[[int], np.ndarray],
+    part_transforms: np.ndarray,
+    K: np.ndarray,
+    world2cam: np.ndarray,
+    candidates: np.ndarray,
+    k_neighbours: int = 8,
+    offset_m: float = 0.01,
+) -> ContactTargets:
+    """Steps 1–4 of the paper's Stage II over a video.
+
+    Args:
+        prior_joints: (T, J, 3) the prior's joints, world metres.
+        human_masks: (T, H, W) bool observed human masks.
+        object_masks: (T, H, W) bool observed object masks.
+        object_silhouettes: (T, H, W) bool silhouettes of the reconstructed object.
+        dynamic_points: t ↦ (G, 3) the moving parts' Gaussian centres at frame t, world metres.
+        part_transforms: (K, T, 4, 4) moving-part transforms from Stage I.
+        K: (3, 3) intrinsics.
+        world2cam: (4, 4) extrinsics.
+        candidates: joint indices that may touch (hands).
+        k_neighbours: image-space neighbours of the lifting step.
+        offset_m: the lifting step's offset toward the camera, metres.
+
+    Returns:
+        The targets (joints without a dynamic Gaussian nearby are dropped).
+    """
+    active = contact_frames(part_transforms)
+    frames, joints, targets = [], [], []
+    for t in np.flatnonzero(active):
+        region = contact_region(human_masks[t], object_silhouettes[t], object_masks[t])
+        if not region.any():
+            continue
+        uv, _ = project_points(prior_joints[t], K, world2cam)
+        kept = assign_contact_joints(uv, region, candidates)
+        if len(kept) == 0:
+            continue
+        lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
+        for j, target in zip(kept[found], lifted[found], strict=True):
+            frames.append(int(t))
+            joints.append(int(j))
+            targets.append(target)
+    return ContactTargets(
+        np.asarray(frames, dtype=np.int64), np.asarray(joints, dtype=np.int64),
+        np.asarray(targets, dtype=np.float64).reshape(-1, 3), active,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Stage2Problem:
+    """What Stage II optimises against (all frames of one video).
+
+    Attributes:
+        body: ``body(params) → (vertices (T, V, 3), joints (T, J, 3))``, differentiable torch, for the
+            given frames' parameters (every parameter (T, ...)).
+        prior: the prior's parameters by name, (T, ...) float64 numpy; the start of the optimisation.
+        root_names: which parameters are the root (η and ``lr_root`` apply), e.g. transl, global_orient.
+        targets: the contact targets.
+        foot_vertices: name → (V_f,) vertex indices of each foot (``left_foot``, ``right_foot``).
+        foot_contacts: (T, 2) bool contact of each foot (left, right), or None.
+        hand_vertices: (V_h,) vertex indices of the hands (for L_c).
+        object_points: t ↦ (Q, 3) object surface points at frame t (for L_c), or None.
+        render_loss: ``render_loss(vertices (B, V, 3), frames (B,)) → scalar`` (L_r^h), or None.
+    """
+
+    body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
+    prior: Mapping[str, np.ndarray]
+    root_names: tuple[str, ...]
+    targets: ContactTargets
+    foot_vertices: Mapping[str, np.ndarray]
+    foot_contacts: np.ndarray | None
+    hand_vertices: np.ndarray
+    object_points: Callable[[int], np.ndarray] | None = None
+    render_loss: Callable[[Tensor, Tensor], Tensor] | None = None
+
+
+def run_stage2(
+    problem: Stage2Problem, config: Stage2Config | None = None
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Refine the body parameters over all frames (paper, Stage II; Adam, windows of frames).
+
+    Per iteration, on a window of frames: ``λ_r L_r^h + λ_p L_p + λ_fs L_fs + λ_s L_s + λ_k L_k + λ_c L_c``
+    (sums as the paper writes them; L_p over the window's parameters, η on the root). Foot-sliding intervals
+    are the runs of each foot's contacts, cut to the window.
+
+    Returns:
+        The refined parameters (same names and shapes as the prior, float64) and the loss per iteration.
+    """
+    import torch
+
+    config = config or Stage2Config()
+    names = list(problem.prior)
+    prior = {n: torch.as_tensor(np.asarray(problem.prior[n]), dtype=torch.float64) for n in names}
+    params = {n: prior[n].clone().requires_grad_(True) for n in names}
+    groups = [
+        {"params": [params[n]], "lr": config.lr_root if n in problem.root_names else config.lr_pose}
+        for n in names
+    ]
+    optimiser = torch.optim.Adam(groups)
+    n_frames = int(next(iter(prior.values())).shape[0])
+    window = n_frames if config.batch_frames <= 0 else min(config.batch_frames, n_frames)
+    rng = np.random.default_rng(config.seed)
+    target_frames = torch.as_tensor(problem.targets.frames)
+    target_joints = torch.as_tensor(problem.targets.joints)
+    targets = torch.as_tensor(problem.targets.targets)
+    hands = torch.as_tensor(np.asarray(problem.hand_vertices, dtype=np.int64))
+    feet = {k: torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in problem.foot_vertices.items()}
+    history = []
+    for _ in range(config.iterations):
+        start = int(rng.integers(0, n_frames - window + 1))
+        frames = np.arange(start, start + window)
+        optimiser.zero_grad()
+        batch = {n: params[n][start : start + window] for n in names}
+        vertices, joints = problem.body(batch)
+        weights = {n: config.eta_root for n in problem.root_names}
+        loss = config.lambda_p * prior_loss(
+            batch, {n: prior[n][start : start + window] for n in names}, weights
+        )
+        if config.use_Lk and len(targets):
+            inside = (target_frames >= start) & (target_frames < start + window)
+            loss = loss + config.lambda_k * kinematic_loss(
+                joints, target_frames[inside] - start, target_joints[inside], targets[inside]
+            )
+        if config.use_Ls:
+            loss = loss + config.lambda_s * smoothness_loss(joints)
+        if problem.foot_contacts is not None:
+            for side, name in enumerate(("left_foot", "right_foot")):
+                intervals = contact_intervals(np.asarray(problem.foot_contacts)[frames, side])
+                loss = loss + config.lambda_fs * foot_sliding_loss(vertices[:, feet[name]], intervals)
+        if problem.object_points is not None and len(hands):
+            points = torch.stack([torch.as_tensor(problem.object_points(int(t))) for t in frames])
+            loss = loss + config.lambda_c * collision_loss(
+                vertices[:, hands], points, config.collision_delta_m
+            )
+        if config.use_Lr and problem.render_loss is not None:
+            loss = loss + config.lambda_r * problem.render_loss(vertices, torch.as_tensor(frames))
+        loss.backward()
+        optimiser.step()
+        history.append(float(loss.detach()))
+    refined = {n: params[n].detach().numpy().copy() for n in names}
+    return refined, np.asarray(history)
