@@ -68,16 +68,21 @@ def _check(result: HOIResult, sample: Sample, n_parts: int) -> None:
 
 
 def test_ablations_set_the_intended_flags() -> None:
-    expected = {
-        "full": (True, True, True),
-        "no_La": (False, True, True),
-        "no_Ls": (True, False, True),
-        "no_Ltr": (True, True, False),
+    from arthoi_bench.methods.arthoi.method import stage2_config
+
+    expected = {  # (Stage I: use_La, use_Ls, use_Ltr), (Stage II: use_Lk, use_Ls)
+        "full": ((True, True, True), (True, True)),
+        "no_La": ((False, True, True), (True, True)),
+        "no_Lk": ((True, True, True), (False, True)),
+        "no_Ls": ((True, False, True), (True, False)),
+        "no_Ltr": ((True, True, False), (True, True)),
     }
     assert set(ARTHOI.ablations) == set(expected)
-    for name, flags in expected.items():
+    for name, (flags_1, flags_2) in expected.items():
         config = stage1_config(ARTHOI.resolve_config(name))
-        assert (config.use_La, config.use_Ls, config.use_Ltr) == flags, name
+        assert (config.use_La, config.use_Ls, config.use_Ltr) == flags_1, name
+        config_2 = stage2_config(ARTHOI.resolve_config(name), seed=0)
+        assert (config_2.use_Lk, config_2.use_Ls) == flags_2, name
     rigid = stage1_config(RIGID.resolve_config())
     assert (rigid.use_La, rigid.use_Ls, rigid.use_Ltr) == (False, True, True)
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.flow_segmentation import CanonicalRender
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
     from arthoi_bench.methods.arthoi.stage1 import Stage1Config, Stage1Result
+    from arthoi_bench.methods.arthoi.stage2 import Stage2Config
     from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
 
 __all__ = [
@@ -135,6 +136,20 @@ class ArthoiConfig(StageOptions):
 
     lambda_a: float = field(default=0.05, metadata={"help": "Stage I: weight λ_a of the binding-pair loss"})
     use_La: bool = field(default=True, metadata={"help": "Stage I: use the binding-pair loss L_a"})
+    human_stage: bool = field(
+        default=True, metadata={"help": "Stage II: refine the human when the sample has a pose prior"}
+    )
+    human_iterations: int = field(default=300, metadata={"help": "Stage II: Adam iterations"})
+    human_batch_frames: int = field(
+        default=16, metadata={"help": "Stage II: consecutive frames per iteration (0: all)"}
+    )
+    human_gaussians: int = field(default=3000, metadata={"help": "Stage II: Gaussians on the body for L_r^h"})
+    lambda_k: float = field(default=1e4, metadata={"help": "Stage II: weight λ_k of the kinematic loss"})
+    lambda_p: float = field(default=1.0, metadata={"help": "Stage II: weight λ_p of the prior loss"})
+    lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
+    lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
+    lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
+    use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
 
 
 @dataclass(frozen=True)
@@ -164,6 +179,17 @@ def stage1_config(config: StageOptions) -> Stage1Config:
     }
     values.setdefault("use_La", False)
     return Stage1Config(**values)
+
+
+def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
+    """The :class:`Stage2Config` of a method config (``use_Ls`` switches L_s off in both stages)."""
+    from arthoi_bench.methods.arthoi.stage2 import Stage2Config
+
+    return Stage2Config(
+        iterations=config.human_iterations, batch_frames=config.human_batch_frames, lambda_k=config.lambda_k,
+        lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
+        lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls, seed=seed,
+    )  # fmt: skip
 
 
 def pixel_stride(n_pixels: int, max_gaussians: int) -> int:
@@ -505,6 +531,27 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     if outputs:
         timings["outputs"] = time.perf_counter() - tic
         diagnostics["outputs"] = outputs
+    human_motion = None
+    if config.human_stage and sample.pose_prior is not None and sample.masks.human is not None:
+        from arthoi_bench.methods.arthoi.human_stage import run_human_stage
+
+        tic = time.perf_counter()
+        human = run_human_stage(
+            sample, cloud, part_of_gaussian, transforms, stage2_config(config, int(ctx.rng.integers(2**31))),
+            ctx.rng, human_gaussians=config.human_gaussians, backend=config.backend,
+        )  # fmt: skip
+        timings["stage2"] = time.perf_counter() - tic
+        human_motion = human.motion
+        diagnostics["stage2_loss_curve"] = human.loss_curve
+        diagnostics["n_contact_targets"] = len(human.targets.targets)
+        diagnostics["n_contact_frames"] = int(human.targets.contact_frames.sum())
+        n_targets, n_contact = len(human.targets.targets), int(human.targets.contact_frames.sum())
+        ctx.log(
+            f"arthoi: sample '{sample.id}': stage II {timings['stage2']:.1f} s, {n_targets} contact targets "
+            f"on {n_contact} frames"
+        )
+    elif sample.pose_prior is not None and not config.human_stage:
+        ctx.log(f"arthoi: sample '{sample.id}': Stage II off (human_stage=false); no human motion")
     joint_names = ", ".join(j.joint_type if j is not None else "none" for j in joints)
     ctx.log(
         f"arthoi: sample '{sample.id}': {n_parts} moving part(s), {int(is_dynamic.sum())}/{len(cloud)} "
@@ -517,7 +564,7 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         object_motion=ObjectMotion(
             part_transforms=transforms, point_labels=point_part, joints=(None, *joints)
         ),
-        timings=timings, diagnostics=diagnostics,
+        human_motion=human_motion, timings=timings, diagnostics=diagnostics,
     )  # fmt: skip
 
 
@@ -533,7 +580,8 @@ SPEC = MethodSpec(
     ablations={
         "full": Ablation("all Stage I losses (the paper's weights)"),
         "no_La": Ablation("without the articulation-preserving binding loss", {"use_La": False}),
-        "no_Ls": Ablation("without the smoothness loss", {"use_Ls": False}),
+        "no_Lk": Ablation("without the kinematic (contact) loss of Stage II", {"use_Lk": False}),
+        "no_Ls": Ablation("without the smoothness loss (both stages)", {"use_Ls": False}),
         "no_Ltr": Ablation("without the tracking loss", {"use_Ltr": False}),
     },
     capabilities=frozenset({"HOI", "RGB", "Art", "Phy", "ZS"}),

@@ -1,0 +1,230 @@
+"""Stage II on a sample: from the pose prior and the Stage I object to refined body parameters.
+
+Glue between a :class:`~arthoi_bench.api.sample.Sample` (video, masks, camera, pose prior), the object
+Stage I recovered (Gaussians, their parts, the parts' transforms) and the pieces of
+:mod:`~arthoi_bench.methods.arthoi.stage2` and :mod:`~arthoi_bench.methods.arthoi.human_gaussians`:
+
+1. the prior's vertices and joints through its body model (the toolkit's, as for every method);
+2. the reconstructed object's silhouette per frame (a render of its Gaussians at their Stage I poses);
+3. the contact targets (:func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`) for the hand
+   joints (wrists and middle-finger bases);
+4. human Gaussians fitted to frame 0 for L_r^h;
+5. :func:`~arthoi_bench.methods.arthoi.stage2.run_stage2` over the body model's differentiable path.
+
+Body models with a differentiable path: ``anny`` (``transl``, ``global_orient``, ``pose``; constant
+``phenotype``), ``smplx`` (``transl``, ``global_orient``, ``body_pose``; constant ``betas``), and any
+registered body model with a ``forward_params_torch(params, constants) → (vertices, joints)`` method (and
+optionally ``root_params``, the names of its root parameters). The prior's
+per-joint confidence is not known for a synthetic or GVHMR prior: every projected hand joint counts as
+confident.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from arthoi_bench.api.errors import ValidationError
+from arthoi_bench.api.result import HumanMotion
+from arthoi_bench.body import JOINT_INDEX, get_body_model
+from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, Stage2Problem, run_stage2
+
+if TYPE_CHECKING:
+    from torch import Tensor
+
+    from arthoi_bench.api.sample import Sample
+    from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
+
+__all__ = ["HAND_JOINTS", "HumanStageOutput", "differentiable_body", "run_human_stage"]
+
+#: Joints that may touch the object (canonical indices).
+HAND_JOINTS: tuple[int, ...] = tuple(
+    JOINT_INDEX[name] for name in ("left_wrist", "right_wrist", "left_middle1", "right_middle1")
+)
+
+
+@dataclass(frozen=True)
+class HumanStageOutput:
+    """What Stage II returns for a sample.
+
+    Attributes:
+        motion: the refined body parameters (the prior's body model and constants).
+        targets: the contact targets it pulled the hands to.
+        loss_curve: (iterations,) total loss per iteration.
+        n_human_gaussians: Gaussians on the body (0 without L_r^h).
+    """
+
+    motion: HumanMotion
+    targets: ContactTargets
+    loss_curve: np.ndarray
+    n_human_gaussians: int
+
+
+def differentiable_body(
+    name: str, constants: Mapping[str, np.ndarray]
+) -> tuple[Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]], tuple[str, ...], Any]:
+    """The differentiable forward of a registered body model on a dict of parameters.
+
+    Returns:
+        ``(body, root_names, model)``: ``body(params) → (vertices, joints)`` float64 tensors; the names of
+        the root parameters; the body model (for its faces and vertex sets).
+
+    Raises:
+        ValidationError: the body model has no differentiable path.
+    """
+    import torch
+
+    model = get_body_model(name)
+    if hasattr(model, "forward_params_torch"):  # a plugin's body model
+
+        def generic(params: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+            return model.forward_params_torch(params, constants)
+
+        return generic, tuple(getattr(model, "root_params", ("transl", "global_orient"))), model
+    if name == "anny":
+        phenotype = constants.get("phenotype")
+        pheno = None if phenotype is None else torch.as_tensor(np.asarray(phenotype), dtype=torch.float64)
+
+        def anny(params: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+            return model.forward_torch(params["transl"], params["global_orient"], params["pose"], pheno)
+
+        return anny, ("transl", "global_orient"), model
+    if name.startswith("smplx"):
+        betas = constants.get("betas")
+        betas_t = None if betas is None else torch.as_tensor(np.asarray(betas), dtype=torch.float64)
+
+        def smplx(params: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+            return model.forward_torch(
+                params["transl"], params["global_orient"], params["body_pose"], betas=betas_t
+            )
+
+        return smplx, ("transl", "global_orient"), model
+    raise ValidationError(
+        f"Stage II: body model '{name}' has no differentiable path (anny and smplx have; a plugin body model "
+        "needs forward_params_torch(params, constants)); run with -o human_stage=false to skip Stage II"
+    )
+
+
+def _object_views(
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    sample: Sample,
+    backend: str,
+) -> tuple[np.ndarray, Callable[[int], np.ndarray]]:
+    """Per-frame silhouettes (T, H, W) of the reconstructed object and t ↦ its moving Gaussians' centres."""
+    import torch
+
+    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+
+    camera = sample.camera
+    moving = part_transforms[1:]  # part 0 is the static base
+
+    def f32(array: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(array), dtype=torch.float32)
+
+    silhouettes = np.zeros((sample.n_frames, camera.height, camera.width), dtype=bool)
+    masks = [torch.as_tensor(part_of_gaussian == k) for k in range(1, len(moving) + 1)]
+    with torch.no_grad():
+        for t in range(sample.n_frames):
+            means, quats = f32(cloud.means), f32(cloud.quats)
+            for k, mask in enumerate(masks):
+                means, quats = transform_gaussians(means, quats, f32(moving[k, t]), mask)
+            appearance = (f32(cloud.scales), f32(cloud.opacities), f32(cloud.colors))
+            out = rasterize(
+                means, quats, *appearance, f32(camera.world2cam), f32(camera.K), camera.width, camera.height,
+                backend=backend,
+            )  # fmt: skip
+            silhouettes[t] = out.alpha.numpy() > 0.5
+
+    def dynamic_points(t: int) -> np.ndarray:
+        points = []
+        for k in range(len(moving)):
+            on_part = part_of_gaussian == k + 1
+            pose = moving[k, t]
+            points.append(cloud.means[on_part] @ pose[:3, :3].T + pose[:3, 3])
+        return np.concatenate(points) if points else np.zeros((0, 3))
+
+    return silhouettes, dynamic_points
+
+
+def run_human_stage(
+    sample: Sample,
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    config: Stage2Config,
+    rng: np.random.Generator,
+    human_gaussians: int = 3000,
+    collision_points: int = 400,
+    backend: str = "auto",
+) -> HumanStageOutput:
+    """Stage II for one sample (see the module docstring).
+
+    Args:
+        sample: reads ``video``, ``masks`` (object and human), ``camera``, ``pose_prior``.
+        cloud: the object's canonical Gaussians.
+        part_of_gaussian: (N,) int part of each Gaussian (0 static).
+        part_transforms: (K + 1, T, 4, 4) Stage I transforms, part 0 the identity.
+        config: Stage II settings.
+        rng: draws the human Gaussians' vertices and the collision points.
+        human_gaussians: Gaussians on the body for L_r^h (0: no L_r^h).
+        collision_points: object points per frame for L_c (moving parts' Gaussians, subsampled).
+        backend: rasterizer backend.
+
+    Raises:
+        ValidationError: the sample has no pose prior or no human masks.
+    """
+    from arthoi_bench.methods.arthoi.human_gaussians import fit_human_gaussians, human_render_loss
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    prior = sample.pose_prior
+    if prior is None or sample.masks.human is None:
+        raise ValidationError(f"sample '{sample.id}': Stage II needs a pose prior and human masks")
+    body, root_names, model = differentiable_body(prior.body_model, prior.constants)
+    vertices, joints = model.forward(prior.params, prior.constants)
+    camera = sample.camera
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    silhouettes, dynamic_points = _object_views(cloud, part, np.asarray(part_transforms), sample, backend)
+    targets = derive_contact_targets(
+        joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
+        np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
+    )  # fmt: skip
+    sets = model.vertex_sets()
+    hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
+    feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
+    foot_contacts = None
+    if prior.foot_contacts is not None:
+        contacts = np.asarray(
+            prior.foot_contacts, dtype=bool
+        )  # (left ankle, left toe, right ankle, right toe)
+        foot_contacts = np.stack([contacts[:, 0] | contacts[:, 1], contacts[:, 2] | contacts[:, 3]], axis=1)
+    n_dynamic = int((part > 0).sum())
+    chosen = np.sort(rng.choice(n_dynamic, size=min(collision_points, n_dynamic), replace=False))
+
+    def object_points(t: int) -> np.ndarray:
+        return dynamic_points(t)[chosen]
+
+    render_loss = None
+    n_gaussians = 0
+    if human_gaussians > 0 and config.use_Lr:
+        gaussians = fit_human_gaussians(
+            vertices[0], sample.video[0], sample.masks.human[0], camera.K, camera.world2cam, human_gaussians,
+            rng=rng, backend=backend,
+        )  # fmt: skip
+        n_gaussians = len(gaussians.vertex_index)
+        render_loss = human_render_loss(
+            gaussians, sample.video, sample.masks.human, sample.masks.object, camera.K, camera.world2cam,
+            beta=config.beta_silhouette, backend=backend,
+        )  # fmt: skip
+    problem = Stage2Problem(
+        body=body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
+        root_names=root_names, targets=targets, foot_vertices=feet, foot_contacts=foot_contacts,
+        hand_vertices=hands, object_points=object_points if n_dynamic else None, render_loss=render_loss,
+    )  # fmt: skip
+    refined, curve = run_stage2(problem, config)
+    motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))
+    return HumanStageOutput(motion, targets, curve, n_gaussians)
