@@ -1,4 +1,4 @@
-"""The ``arthoi`` method plugin: flow-based part segmentation + Stage I articulation (paper §3.2–3.3).
+"""The ``arthoi`` method plugin: part segmentation, Stage I articulation, Stage II human (paper §3).
 
 Pipeline of :func:`run` for one sample (inputs only):
 
@@ -11,7 +11,9 @@ Pipeline of :func:`run` for one sample (inputs only):
 4. :func:`run_stage1_parts` → T^d_k(t) for each moving part k;
 5. an :class:`ObjectMotion` with K + 1 parts (0: static base at identity, 1 … K: the moving parts, K
    the number of rigid motion groups the segmentation found, usually 1) and a joint fitted to each
-   T^d_k(t) (:func:`fit_joint`).
+   T^d_k(t) (:func:`fit_joint`);
+6. with a pose prior and human masks, Stage II (:func:`~arthoi_bench.methods.arthoi.human_stage.
+   run_human_stage`) → the result's :class:`HumanMotion`.
 
 The helpers :func:`build_cloud`, :func:`track_object` and :func:`stage1_config` are shared with the
 ``rigid`` baseline. Only numpy and the toolkit's light modules are imported at module level; torch,
@@ -571,9 +573,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
 SPEC = MethodSpec(
     name="arthoi",
     description=(
-        "ArtHOI, object part so far: flow-based part segmentation (one part per rigid motion group) + "
-        "per-frame SE(3) of each moving part (Stage I, L_r^o + L_a + L_s + L_tr); the human Stage II is "
-        "not implemented yet"
+        "ArtHOI: flow-based part segmentation (one part per rigid motion group) + per-frame SE(3) of each "
+        "moving part (Stage I, L_r^o + L_a + L_s + L_tr), then, on samples with a pose prior, the human "
+        "refined over all frames (Stage II, L_r^h + L_p + L_fs + L_s + L_k + L_c)"
     ),
     config_cls=ArthoiConfig,
     run=run,
