@@ -20,7 +20,7 @@ from typing import Any
 
 from arthoi_bench.api.errors import UserError, ValidationError
 from arthoi_bench.fileio import atomic_write_text
-from arthoi_bench.reports.paper_numbers import ARTICULATION, PaperTable
+from arthoi_bench.reports.paper_numbers import ABLATION, ARTICULATION, PaperTable
 from arthoi_bench.reports.tables import Cell, Column, Row, Table, render_csv, render_latex, render_markdown
 from arthoi_bench.store import RunDir, find_runs
 from arthoi_bench.units import to_display
@@ -75,6 +75,16 @@ ARTICULATION_COLUMNS: tuple[MetricColumn, ...] = (
                    optional=True),
     _metric_column("trans_mean", "Trans. err", "translation_error", "mean", "m", "down", optional=True,
                    missing_reason="translation_error: no value"),
+)
+
+#: The ablation table's columns (the paper's Table 6): keys shared with its paper rows.
+ABLATION_COLUMNS: tuple[MetricColumn, ...] = (
+    _metric_column("xclip", "X-CLIP", "xclip", "xclip", "score", "up", "{:.3f}"),
+    _metric_column("foot_sliding", "Foot sliding", "foot_sliding", "foot_sliding", "m", "down"),
+    _metric_column("contact", "Contact", "contact", "contact_ratio", "ratio", "up"),
+    _metric_column("rot_mean", "Rot mean", "rotation_error", "mean", "rad", "down"),
+    _metric_column("rot_max", "Rot max", "rotation_error", "max", "rad", "down"),
+    _metric_column("rot_min", "Rot min", "rotation_error", "min", "rad", "down"),
 )
 
 LABEL_NAMES = ("Method", "Ablation", "Dataset", "N")
@@ -233,10 +243,71 @@ def build_articulation_table(
     Raises:
         UserError: no run found, or a column would mix metric versions.
     """
+    notes = [
+        "errors per ground-truth moving part and frame t >= 1, pooled over the frames of all samples of a",
+        "run; std is the population std.",
+    ]
+    return build_metric_table(
+        run_dirs, ARTICULATION_COLUMNS, paper, "Articulated object dynamics (monocular)", "tab:articulation",
+        notes, metric_versions,
+    )  # fmt: skip
+
+
+def build_ablation_table(
+    run_dirs: Iterable[Path | str],
+    metric_versions: Mapping[str, int] | None = None,
+    method: str = "arthoi",
+    paper: PaperTable | None = ABLATION,
+) -> Table:
+    """The ablation table (the paper's Table 6) of ``method``'s runs, plus the paper's rows.
+
+    Args:
+        run_dirs: run folders, or folders holding them; runs of other methods are left out.
+        metric_versions: pinned metric versions.
+        method: whose ablations to list.
+        paper: the paper table whose rows follow (None: measured rows only).
+
+    Raises:
+        UserError: no run of ``method``, or a column would mix metric versions.
+    """
+    chosen = [p for p in find_run_dirs(run_dirs) if load_run_scores(p).run.get("method") == method]
+    if not chosen:
+        raise UserError(f"no runs of method '{method}' among {list(run_dirs)}")
+    notes = ["interaction columns need a human (synth-hoi); rotation errors as in the articulation table."]
+    if paper is not None:
+        notes.append("The paper does not state its foot-sliding unit: its values are printed as they stand.")
+    return build_metric_table(
+        chosen, ABLATION_COLUMNS, paper, f"Ablations of {method}", "tab:ablation", notes, metric_versions
+    )
+
+
+def build_metric_table(
+    run_dirs: Iterable[Path | str],
+    columns: Sequence[MetricColumn],
+    paper: PaperTable | None,
+    title: str,
+    latex_label: str,
+    notes: Sequence[str] = (),
+    metric_versions: Mapping[str, int] | None = None,
+) -> Table:
+    """One measured row per run folder (columns from its ``scores.json``), then the paper's rows.
+
+    Args:
+        run_dirs: run folders, or folders holding them.
+        columns: the value columns (optional ones shown only when some run has their metric).
+        paper: the paper table whose rows follow the measured ones, or None.
+        title: the table's title.
+        latex_label: its LaTeX label.
+        notes: notes on the measured rows (after the list of metric versions).
+        metric_versions: pinned metric versions.
+
+    Raises:
+        UserError: no run found, or a column would mix metric versions.
+    """
     runs = sorted((load_run_scores(p) for p in find_run_dirs(run_dirs)), key=lambda r: r.sort_key)
-    metric_names = list(dict.fromkeys(spec.metric for spec in ARTICULATION_COLUMNS))
+    metric_names = list(dict.fromkeys(spec.metric for spec in columns))
     versions = choose_versions(runs, metric_names, metric_versions)
-    specs = [s for s in ARTICULATION_COLUMNS if not s.optional or any(r.versions(s.metric) for r in runs)]
+    specs = [s for s in columns if not s.optional or any(r.versions(s.metric) for r in runs)]
 
     gt_users: dict[str, set[str]] = {}
     rows: list[Row] = []
@@ -264,20 +335,17 @@ def build_articulation_table(
             parts = "; ".join(f"{', '.join(sorted(m))}: {fields}" for fields, m in sorted(gt_users.items()))
             markers["dag"] = f"uses 3D ground truth ({parts})"
     shown = ", ".join(f"{m} v{v}" for m, v in versions.items() if any(s.metric == m for s in specs))
-    notes = [
-        f"Measured ({shown or 'no metrics'}): errors per ground-truth moving part and frame t >= 1, pooled "
-        "over the frames of all samples of a run; std is the population std.",
-    ]
+    all_notes = [f"Measured ({shown or 'no metrics'}): " + " ".join(notes)] if notes else []
     if paper is not None:
-        notes.append(f"Paper rows: {paper.citation}; copied, not re-measured, never bold.")
+        all_notes.append(f"Paper rows: {paper.citation}; copied, not re-measured, never bold.")
     return Table(
-        title="Articulated object dynamics (monocular)",
+        title=title,
         label_names=LABEL_NAMES,
         columns=tuple(s.column for s in specs),
         rows=tuple(rows),
         markers=markers,
-        notes=tuple(notes),
-        latex_label="tab:articulation",
+        notes=tuple(all_notes),
+        latex_label=latex_label,
     )
 
 
@@ -302,7 +370,10 @@ def build_report(
     formats: Sequence[str] = ("md", "latex", "csv"),
     metric_versions: Mapping[str, int] | None = None,
 ) -> dict[str, str]:
-    """Write ``articulation.{md,tex,csv}`` (those in ``formats``) and ``rotation_error_per_frame.png``.
+    """Write the articulation table, the per-frame plot and (with ``arthoi`` runs) the ablation table.
+
+    Files: ``articulation.{md,tex,csv}`` (those in ``formats``), ``rotation_error_per_frame.png``,
+    ``ablation.{md,tex,csv}``.
 
     Args:
         run_dirs: run folders, or folders holding them.
@@ -311,7 +382,8 @@ def build_report(
         metric_versions: pinned metric versions (see :func:`build_articulation_table`).
 
     Returns:
-        The table text by format (the CLI prints the one asked for).
+        The text by format (the CLI prints the one asked for): the articulation table, then the ablation
+        table when there is one.
 
     Raises:
         UserError: an unknown format, no runs, or mixed metric versions.
@@ -329,5 +401,11 @@ def build_report(
     texts = {name: renderers[name](table) for name in formats}
     for name, text in texts.items():
         atomic_write_text(out_dir / f"articulation{FORMATS[name]}", text)
+    if any(load_run_scores(p).run.get("method") == "arthoi" for p in run_dirs):
+        ablation = build_ablation_table(run_dirs, metric_versions)
+        for name in formats:
+            text = renderers[name](ablation)
+            atomic_write_text(out_dir / f"ablation{FORMATS[name]}", text)
+            texts[name] = texts[name] + "\n" + text
     plot_rotation_error_per_frame(run_dirs, out_dir / PLOT_NAME, metric_versions)
     return texts

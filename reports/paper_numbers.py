@@ -82,8 +82,32 @@ ARTICULATION = PaperTable(
     ),
 )
 
+#: Table 6 of the .tex ("Ablation study results"): interaction metrics of the human and rotation errors
+#: of the object, each ablation removing one component. The paper does not state its foot-sliding unit.
+ABLATION = PaperTable(
+    key="ablation",
+    tex_label="tab:ablation",
+    number=6,
+    caption="Ablation study results",
+    setting="the paper's generated videos",
+    units={"xclip": "score", "foot_sliding": "as printed (unit not stated)", "contact": "%",
+           "rot_mean": "deg", "rot_max": "deg", "rot_min": "deg"},  # fmt: skip
+    rows=(
+        PaperRow("Joint Opt.", {"xclip": 0.187, "foot_sliding": 0.67, "contact": 61.45, "rot_mean": 12.34,
+                                "rot_max": 35.89, "rot_min": 2.01}),  # fmt: skip
+        PaperRow("w/o L_a", {"xclip": 0.223, "foot_sliding": 0.42, "contact": 68.75, "rot_mean": 15.67,
+                             "rot_max": 42.18, "rot_min": 4.56}),  # fmt: skip
+        PaperRow("w/o L_k", {"xclip": 0.201, "foot_sliding": 0.58, "contact": 59.82, "rot_mean": 6.71,
+                             "rot_max": 21.41, "rot_min": 0.58}),  # fmt: skip
+        PaperRow("w/o L_s", {"xclip": 0.218, "foot_sliding": 0.49, "contact": 65.43, "rot_mean": 8.23,
+                             "rot_max": 25.45, "rot_min": 0.79}),  # fmt: skip
+        PaperRow("Full Model", {"xclip": 0.244, "foot_sliding": 0.31, "contact": 75.64, "rot_mean": 6.71,
+                                "rot_max": 21.41, "rot_min": 0.58}),  # fmt: skip
+    ),
+)
+
 #: Every transcribed table by key.
-PAPER_TABLES: dict[str, PaperTable] = {ARTICULATION.key: ARTICULATION}
+PAPER_TABLES: dict[str, PaperTable] = {ARTICULATION.key: ARTICULATION, ABLATION.key: ABLATION}
 
 
 def paper_table(key: str) -> PaperTable:

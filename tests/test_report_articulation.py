@@ -273,6 +273,31 @@ def test_paper_numbers_are_the_papers_table_3():
         paper_table("nope")
 
 
+def test_ablation_table_lists_the_methods_ablations_and_the_papers_table_6(runs):
+    from arthoi_bench.reports.articulation import build_ablation_table
+    from arthoi_bench.reports.paper_numbers import ABLATION
+
+    table = build_ablation_table([runs])
+    measured = [r for r in table.rows if r.measured]
+    assert measured and all(r.labels[0] == "arthoi" for r in measured)
+    keys = ["xclip", "foot_sliding", "contact", "rot_mean", "rot_max", "rot_min"]
+    assert [c.key for c in table.columns] == keys
+    paper_rows = [r for r in table.rows if not r.measured]
+    assert [r.labels[0] for r in paper_rows] == ["Joint Opt.", "w/o L_a", "w/o L_k", "w/o L_s", "Full Model"]
+    assert all(r.source == "reported in paper" for r in paper_rows)
+    _check_golden("ablation.md", render_markdown(table))
+    assert ABLATION.number == 6 and paper_table("ablation") is ABLATION
+    tex = Path("/work/shared/paper/arthoi-paper.tex")
+    if tex.is_file():
+        text = tex.read_text(encoding="utf-8")
+        for row in ABLATION.rows:
+            v = row.values
+            printed = f"{v['xclip']:.3f} & {v['foot_sliding']:.2f} & {v['contact']:.2f}"
+            assert printed in text.replace(r"\bf ", ""), row.method
+    with pytest.raises(UserError, match="no runs of method 'nope'"):
+        build_ablation_table([runs], method="nope")
+
+
 def test_per_frame_curve_averages_samples_at_each_frame(runs):
     frames, mean, std = per_frame_rotation_error(runs / "synth-artic" / "arthoi" / "full" / "cfg-1b1b1b1b", 1)
     assert frames.tolist() == [1, 2, 3]
@@ -296,13 +321,18 @@ def test_build_report_writes_every_format(runs, tmp_path):
     out = tmp_path / "report"
     texts = build_report([runs], out)
     assert sorted(p.name for p in out.iterdir()) == [
+        "ablation.csv",
+        "ablation.md",
+        "ablation.tex",
         "articulation.csv",
         "articulation.md",
         "articulation.tex",
         "rotation_error_per_frame.png",
     ]
     for fmt, suffix in (("md", "md"), ("latex", "tex"), ("csv", "csv")):
-        assert (out / f"articulation.{suffix}").read_text(encoding="utf-8") == texts[fmt]
+        both = (out / f"articulation.{suffix}").read_text(encoding="utf-8") + "\n"
+        both += (out / f"ablation.{suffix}").read_text(encoding="utf-8")
+        assert both == texts[fmt]
     with pytest.raises(UserError, match="unknown report formats"):
         build_report([runs], out, formats=("html",))
 
