@@ -60,8 +60,8 @@ products of many warm starts cannot drift off the rotation group. An iterate tur
 video frames beyond the constant-velocity guess (the largest such turn returned on the ten single-part
 samples of the default set was 1.8°, where the bound changes nothing). It was added for the two-door
 cabinets, where a door turning edge-on jumped 42° in one frame (its tracks lost); it bounds such jumps
-but did not cure them — the estimate still runs away over several frames (the warm start's velocity
-grows), so those doors end far off (docs/arthoi.md).
+but did not cure them — the estimate still ran away over several frames (the warm start's velocity
+grew). What cured the runaway is re-seeding the dying tracks (``refresh``, :mod:`track_refresh`).
 
 Rendering cost is kept to what the losses need: the image is cropped to the object's box (target mask of
 this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting K's principal point, and
