@@ -328,3 +328,31 @@ def test_texture_is_deterministic_band_limited_and_fast_enough():
     assert np.abs(step).mean() < 0.2 * c.std()
     with pytest.raises(ValueError):
         ProceduralTexture(base_color=(1.2, 0.0, 0.0))
+
+
+def test_world_mesh_is_drawn_with_depth_labels_and_vertex_colours():
+    from arthoi_bench.render.raycast import WorldMesh
+
+    cam = _camera()  # at (0, -2, 0.5) looking along +y
+    wall = RenderPart(_quad(2.0), _grey, 1)
+    wall_pose = _in_camera(cam, np.array([0.0, 0.0, 3.0]))  # a wall 3 m in front
+    # A red/green quad 1 m in front of the camera, in world coordinates (y = -1 plane), left half only.
+    vertices = np.array([[-0.6, -1.0, 0.1], [0.0, -1.0, 0.1], [0.0, -1.0, 0.9], [-0.6, -1.0, 0.9]])
+    colors = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    quad = WorldMesh(vertices, np.array([[0, 1, 2], [0, 2, 3]]), colors, label=7)
+    renderer = SceneRenderer([wall], cam, supersample=1, ambient=1.0)
+    out = renderer.render([wall_pose], world_meshes=[quad])
+    plain = renderer.render([wall_pose])
+    uv, _ = cam.project(np.array([[-0.3, -1.0, 0.5], [0.3, -1.0, 0.5]]))
+    (u_in, v_in), (u_out, v_out) = np.round(uv).astype(int)
+    assert out.labels[v_in, u_in] == 7 and out.labels[v_out, u_out] == 1
+    assert out.depth[v_in, u_in] == pytest.approx(1.0, abs=1e-3)  # camera z of the y = -1 plane
+    assert out.depth[v_out, u_out] == pytest.approx(plain.depth[v_out, u_out])
+    # Barycentric colour: red at x = -0.6, green at x = 0; at x = -0.3 about half of each.
+    red, green = out.rgb[v_in, u_in, :2].astype(int)
+    assert abs(red - green) < 30 and red + green > 200
+    # The rigid wall moved in front of the quad hides it.
+    near = renderer.render([_in_camera(cam, np.array([0.0, 0.0, 0.5]))], world_meshes=[quad])
+    assert near.labels[v_in, u_in] == 1
+    with pytest.raises(ValueError, match="label"):
+        renderer.render([wall_pose], world_meshes=[WorldMesh(vertices, quad.faces, colors, 0)])

@@ -149,7 +149,8 @@ class GroundTruth:
         point_part_labels: (P,) int part of each canonical surface point.
         vertex_part_labels: (V,) int part of each canonical vertex.
         part_names: K names.
-        human_motion: body-model parameters per frame (``{"body_model": str, name: (T, ...)}``), if any.
+        human_motion: body-model parameters per frame (``{"body_model": str, name: (T, ...)}``, plus an
+            optional ``"constants"`` mapping of per-sequence arrays, e.g. Anny's ``phenotype`` (6,)), if any.
         contact_frames: (T,) bool hand–object contact, if any.
     """
 

@@ -18,6 +18,11 @@ nearest distance as the ray's far limit, so hidden surfaces are cut off early. T
 directions are *not* renormalised, so the ray parameter ``t`` is the same in world and local frames
 (this also holds when ``part2world`` contains a scale).
 
+Deforming geometry (a body mesh) cannot be moved by transforming rays: :class:`WorldMesh` gives a mesh
+in world coordinates for one frame; :meth:`SceneRenderer.render` builds one BVH for it per call (about
+45 ms for a 27k-triangle body, mostly Embree copying the triangles in) and shades it with per-vertex
+colours interpolated at the hit.
+
 We call ``embreex`` (the Embree binding that ``trimesh.ray.ray_pyembree.RayMeshIntersector`` wraps)
 directly, because its ``run`` returns the hit distance and accepts per-ray far limits, and because
 it releases the GIL so ray batches can run on two threads; ``trimesh`` builds the meshes.
@@ -43,6 +48,7 @@ __all__ = [
     "RenderOutput",
     "RenderPart",
     "SceneRenderer",
+    "WorldMesh",
     "camera_rays",
     "intrinsics_from_fov",
     "look_at",
@@ -258,6 +264,23 @@ class RenderPart:
     label: int
 
 
+@dataclass(frozen=True, eq=False)
+class WorldMesh:
+    """A triangle mesh in world coordinates for one frame (e.g. a posed body), drawn with the rigid parts.
+
+    Attributes:
+        vertices: (V, 3) float world positions, metres.
+        faces: (F, 3) int vertex indices.
+        vertex_colors: (V, 3) float RGB in [0, 1], interpolated barycentrically at each hit.
+        label: label written to the label image, 1..255.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_colors: np.ndarray
+    label: int
+
+
 @dataclass(frozen=True)
 class RenderOutput:
     """One rendered frame.
@@ -300,6 +323,7 @@ class _FrameHits:
     t: np.ndarray  # (R,) float32 ray parameter of the nearest hit (_FAR if none)
     part: np.ndarray  # (R,) int16 part index, -1 if none
     prim: np.ndarray  # (R,) int32 face index in that part
+    uv: np.ndarray | None = None  # (R, 2) float32 barycentric (u, v) of world-mesh hits
     linear_inv: list[np.ndarray] = field(default_factory=list)  # per part (3, 3) world→local linear
     origin_local: list[np.ndarray] = field(default_factory=list)  # per part (3,) camera centre, local
 
@@ -421,14 +445,14 @@ class SceneRenderer:
 
     # ---------------------------------------------------------------------------------------------
 
-    def _image_rect(self, part2world: np.ndarray, geom: _PartGeometry) -> tuple[float, ...] | None:
+    def _image_rect(self, part2world: np.ndarray, corners: np.ndarray) -> tuple[float, ...] | None:
         """Image rectangle (umin, umax, vmin, vmax) that contains every visible point of a part.
 
-        It bounds the projection of the part's bounding box clipped to camera z >= ``_NEAR``, plus
-        a one-pixel margin; None if the box is entirely behind that plane.
+        It bounds the projection of the part's bounding box (``corners`` (8, 3), local frame) clipped to
+        camera z >= ``_NEAR``, plus a one-pixel margin; None if the box is entirely behind that plane.
         """
         box2cam = self.camera.world2cam @ part2world
-        cam = geom.corners @ box2cam[:3, :3].T + box2cam[:3, 3]  # (8, 3) camera frame
+        cam = corners @ box2cam[:3, :3].T + box2cam[:3, 3]  # (8, 3) camera frame
         front = cam[:, 2] >= _NEAR
         if not front.any():
             return None
@@ -466,9 +490,18 @@ class SceneRenderer:
         return np.concatenate(chunks)
 
     def _query(
-        self, scene: rtcore_scene.EmbreeScene, origin: np.ndarray, dirs: np.ndarray, tmax: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest hits closer than ``tmax``: returns ((n,) float32 t, (n,) int32 face or -1)."""
+        self,
+        scene: rtcore_scene.EmbreeScene,
+        origin: np.ndarray,
+        dirs: np.ndarray,
+        tmax: np.ndarray,
+        keys: tuple[str, ...] = ("tfar", "primID"),
+    ) -> tuple[np.ndarray, ...]:
+        """Nearest hits closer than ``tmax``: Embree's arrays named ``keys``.
+
+        The default gives ((n,) float32 t, (n,) int32 face or -1); ``"u"``, ``"v"`` are the barycentric
+        coordinates of the hit.
+        """
         n = dirs.shape[0]
         origins = np.empty((n, 3), dtype=np.float32)
         origins[:] = origin.astype(np.float32)
@@ -479,14 +512,11 @@ class SceneRenderer:
         chunks = min(self.num_threads, max(1, n // _MIN_RAYS_PER_THREAD))
         if chunks <= 1:
             res = run(0, n)
-            return res["tfar"], res["primID"]
+            return tuple(res[key] for key in keys)
         bounds = np.linspace(0, n, chunks + 1).astype(int)
         futures = [_pool().submit(run, int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         results = [f.result() for f in futures]
-        return (
-            np.concatenate([r["tfar"] for r in results]),
-            np.concatenate([r["primID"] for r in results]),
-        )
+        return tuple(np.concatenate([r[key] for r in results]) for key in keys)
 
     def _cast(self, transforms: list[np.ndarray]) -> _FrameHits:
         """Nearest hit of every ray over all parts."""
@@ -507,7 +537,7 @@ class SceneRenderer:
         ]
         for index in np.argsort(distance, kind="stable"):
             geom = self._parts[index]
-            rect = self._image_rect(transforms[index], geom)
+            rect = self._image_rect(transforms[index], geom.corners)
             if rect is None:
                 continue
             cand = self._grid_candidates(rect)
@@ -524,13 +554,69 @@ class SceneRenderer:
             hits.prim[idx] = prim[hit]
         return hits
 
-    def render(self, part2world: Sequence[np.ndarray]) -> RenderOutput:
+    def _cast_world(self, hits: _FrameHits, meshes: Sequence[WorldMesh]) -> list[np.ndarray]:
+        """Intersect world meshes after the parts (mesh i gets part index ``len(parts) + i``).
+
+        Returns:
+            Per mesh, its (F, 3) float64 unit world face normals.
+        """
+        normals = []
+        hits.uv = np.zeros((len(hits.t), 2), np.float32)
+        for i, mesh in enumerate(meshes):
+            vertices = np.asarray(mesh.vertices, np.float64)
+            faces = np.asarray(mesh.faces)
+            colors = np.asarray(mesh.vertex_colors)
+            if vertices.ndim != 2 or vertices.shape[1] != 3 or not np.all(np.isfinite(vertices)):
+                raise ValueError(f"WorldMesh {i}: vertices must be finite (V, 3), got {vertices.shape}")
+            if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0 or faces.min() < 0:
+                raise ValueError(f"WorldMesh {i}: faces must be a non-empty (F, 3) index array")
+            if faces.max() >= len(vertices) or colors.shape != vertices.shape:
+                raise ValueError(f"WorldMesh {i}: faces index past the vertices or colours are not (V, 3)")
+            if not 1 <= int(mesh.label) <= 255:
+                raise ValueError(f"WorldMesh {i}: label must be in 1..255, got {mesh.label}")
+            tri = vertices[faces]
+            normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            normals.append(normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300))
+            lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+            corners = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+            rect = self._image_rect(np.eye(4), corners)
+            if rect is None:
+                continue
+            cand = self._grid_candidates(rect)
+            if cand.size == 0:
+                continue
+            offset = 0.5 * (lo + hi)  # centre the BVH near 0 for float32 precision
+            scene = rtcore_scene.EmbreeScene()
+            TriangleMesh(
+                scene=scene,
+                vertices=np.ascontiguousarray(vertices - offset, np.float32),
+                indices=np.ascontiguousarray(faces, np.int32),
+            )
+            dirs = np.take(self._dirs, cand, axis=0)
+            t, prim, u, v = self._query(
+                scene, self._center - offset, dirs, np.take(hits.t, cand), ("tfar", "primID", "u", "v")
+            )
+            hit = np.flatnonzero(prim >= 0)
+            idx = cand[hit]
+            hits.t[idx] = t[hit]
+            hits.part[idx] = len(self._parts) + i
+            hits.prim[idx] = prim[hit]
+            hits.uv[idx, 0], hits.uv[idx, 1] = u[hit], v[hit]
+        return normals
+
+    def render(
+        self, part2world: Sequence[np.ndarray], world_meshes: Sequence[WorldMesh] = ()
+    ) -> RenderOutput:
         """Render one frame.
 
         Args:
             part2world: One (4, 4) transform per part (same order as ``parts``), mapping the part's
                 canonical (local) coordinates to world. Rigid transforms are expected; affine ones
                 are handled too (normals use the inverse transpose).
+            world_meshes: meshes given in world coordinates for this frame (e.g. a posed body); each
+                gets its own BVH, its label and per-vertex colours with the same Lambert shading.
 
         Returns:
             The frame's RGB, depth and labels (see :class:`RenderOutput`).
@@ -544,6 +630,7 @@ class SceneRenderer:
                 raise ValueError("each part2world must be a finite (4, 4) matrix")
             transforms.append(A)
         hits = self._cast(transforms)
+        world_normals = self._cast_world(hits, world_meshes) if world_meshes else []
 
         # Colour samples: texture at the local hit point times per-face Lambert shading.
         n_color = self._n_color
@@ -566,6 +653,18 @@ class SceneRenderer:
             )
             albedo *= np.take(shade, np.take(hits.prim, sel))[:, None]
             colour[sel] = albedo
+        for i, (mesh, normals) in enumerate(zip(world_meshes, world_normals, strict=True)):
+            sel = np.flatnonzero(part_c == len(self._parts) + i)
+            if sel.size == 0:
+                continue
+            prim = np.take(hits.prim, sel)
+            corner = np.asarray(mesh.faces)[prim]  # (n, 3) vertex indices of the hit faces
+            u, v = hits.uv[sel, :1], hits.uv[sel, 1:]
+            vertex_colors = np.asarray(mesh.vertex_colors, np.float32)
+            albedo = (1 - u - v) * vertex_colors[corner[:, 0]] + u * vertex_colors[corner[:, 1]]
+            albedo += v * vertex_colors[corner[:, 2]]
+            shade = self.ambient + (1.0 - self.ambient) * np.abs(normals[prim] @ self.light_dir)
+            colour[sel] = albedo * shade[:, None].astype(np.float32)
         W, H, s = self.camera.width, self.camera.height, self.supersample
         if s > 1:
             blocks = colour.reshape(H, s, W, s, 3)
@@ -587,5 +686,8 @@ class SceneRenderer:
         part_centre = hits.part[ci]
         depth = hits.t[ci] * self._zfac[ci]
         depth[part_centre < 0] = 0.0
-        labels = self._label_lut[part_centre + 1]
+        lut = self._label_lut
+        if world_meshes:
+            lut = np.concatenate([lut, np.array([int(m.label) for m in world_meshes], np.uint8)])
+        labels = lut[part_centre + 1]
         return RenderOutput(rgb=rgb, depth=depth.reshape(H, W), labels=labels.reshape(H, W))

@@ -156,7 +156,6 @@ def build_sample(
 
     from arthoi_bench.datasets.synth_artic.assets import load_asset
     from arthoi_bench.render.raycast import RenderPart, SceneRenderer
-    from arthoi_bench.render.texture import ProceduralTexture
 
     rng = np.random.default_rng([seed, index])
     asset = load_asset(asset_name, rng=np.random.default_rng([seed, index, 1]))
@@ -188,21 +187,11 @@ def build_sample(
             for k in range(n_parts)
         ]
     )
-    # Finest texture wave ≈ 4 pixels at the object's distance: sharp enough to track, no aliasing.
-    textures = []
-    for part in asset.parts:
-        base = np.clip(0.28 + 0.5 * np.clip(part.base_color, 0, 1) + rng.uniform(-0.06, 0.06, 3), 0.2, 0.8)
-        textures.append(
-            ProceduralTexture(
-                seed=int(rng.integers(2**31)),
-                base_color=base,
-                feature_scale=max(5.5 * metres_per_pixel, 0.01),
-            )
-        )
+    textures = part_textures(asset.parts, rng, metres_per_pixel)
     floor = trimesh.creation.box(extents=[8.0, 8.0, 0.02])
     floor.apply_translation([centre[0], centre[1], -0.01])
     floor_color = rng.uniform(0.35, 0.55) * np.ones(3) + rng.uniform(-0.03, 0.03, 3)
-    floor_texture = _ConstantColor(floor_color)  # untextured: only the object needs trackable texture
+    floor_texture = ConstantColor(floor_color)  # untextured: only the object needs trackable texture
     floor_label = 255
     parts = [
         RenderPart(mesh, tex, k + 1)
@@ -222,24 +211,7 @@ def build_sample(
         rgb[t], depth[t] = out.rgb, out.depth
         labels[t] = np.where(out.labels == floor_label, 0, out.labels)
 
-    # Canonical geometry: coloured mesh and coloured surface samples (albedo, unshaded).
-    vertices = np.concatenate([m.vertices for m in canonical_meshes])
-    offsets = np.cumsum([0] + [len(m.vertices) for m in canonical_meshes])
-    faces = np.concatenate([m.faces + o for m, o in zip(canonical_meshes, offsets[:-1], strict=True)])
-    vertex_labels = np.repeat(np.arange(n_parts), [len(m.vertices) for m in canonical_meshes])
-    vertex_colors = np.concatenate(
-        [_to_uint8(tex(m.vertices)) for m, tex in zip(canonical_meshes, textures, strict=True)]
-    )
-    combined = trimesh.Trimesh(vertices, faces, process=False)
-    points, face_index = trimesh.sample.sample_surface(
-        combined, config.n_points, seed=int(rng.integers(2**31))
-    )
-    face_part = vertex_labels[faces[:, 0]]
-    point_labels = face_part[face_index]
-    point_colors = np.empty((len(points), 3), np.uint8)
-    for k, tex in enumerate(textures):
-        sel = point_labels == k
-        point_colors[sel] = _to_uint8(tex(points[sel]))
+    geometry = canonical_geometry(canonical_meshes, textures, config.n_points, rng)
     meta = {
         "id": f"{index:02d}-{asset_name}",
         "fps": config.fps,
@@ -271,26 +243,102 @@ def build_sample(
         "rgb": rgb,
         "labels": labels,
         "depth": depth,
+        "mesh_vertices": geometry["mesh_vertices"],
+        "mesh_faces": geometry["mesh_faces"],
+        "mesh_colors": geometry["mesh_colors"],
+        "points": geometry["points"],
+        "point_colors": geometry["point_colors"],
+        "point_normals": geometry["point_normals"],
+        "ground_truth": {
+            "part_transforms": transforms,
+            "joint_states": openings,
+            "point_part_labels": geometry["point_part_labels"],
+            "vertex_part_labels": geometry["vertex_part_labels"],
+        },
+    }
+
+
+def part_textures(parts, rng: np.random.Generator, metres_per_pixel: float) -> list:
+    """One band-limited procedural texture per part, its colour near the part's base colour.
+
+    The finest texture wave is about 4 pixels at the object's distance: sharp enough to track, no
+    aliasing. Draws 4 values from ``rng`` per part, in part order.
+
+    Args:
+        parts: the asset's parts (``base_color`` (3,) in [0, 1]).
+        rng: randomness source.
+        metres_per_pixel: the image footprint of a pixel at the object's distance.
+
+    Returns:
+        :class:`~arthoi_bench.render.texture.ProceduralTexture` per part.
+    """
+    from arthoi_bench.render.texture import ProceduralTexture
+
+    textures = []
+    for part in parts:
+        base = np.clip(0.28 + 0.5 * np.clip(part.base_color, 0, 1) + rng.uniform(-0.06, 0.06, 3), 0.2, 0.8)
+        textures.append(
+            ProceduralTexture(
+                seed=int(rng.integers(2**31)),
+                base_color=base,
+                feature_scale=max(5.5 * metres_per_pixel, 0.01),
+            )
+        )
+    return textures
+
+
+def canonical_geometry(
+    meshes: list, textures: list, n_points: int, rng: np.random.Generator
+) -> dict[str, Any]:
+    """The canonical object: coloured mesh and coloured surface samples (albedo, unshaded), part labels.
+
+    Args:
+        meshes: per part, its trimesh in the canonical (frame-0) state, world metres.
+        textures: per part, a callable (N, 3) local points → (N, 3) RGB in [0, 1].
+        n_points: surface samples P.
+        rng: draws the sampling seed (one value).
+
+    Returns:
+        ``mesh_vertices`` (V, 3), ``mesh_faces`` (F, 3), ``mesh_colors`` (V, 3) uint8, ``points`` (P, 3),
+        ``point_colors`` (P, 3) uint8, ``point_normals`` (P, 3), ``point_part_labels`` (P,) int16,
+        ``vertex_part_labels`` (V,) int16.
+    """
+    import trimesh
+
+    vertices = np.concatenate([m.vertices for m in meshes])
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes])
+    faces = np.concatenate([m.faces + o for m, o in zip(meshes, offsets[:-1], strict=True)])
+    vertex_labels = np.repeat(np.arange(len(meshes)), [len(m.vertices) for m in meshes])
+    vertex_colors = np.concatenate(
+        [_to_uint8(tex(m.vertices)) for m, tex in zip(meshes, textures, strict=True)]
+    )
+    combined = trimesh.Trimesh(vertices, faces, process=False)
+    points, face_index = trimesh.sample.sample_surface(combined, n_points, seed=int(rng.integers(2**31)))
+    point_labels = vertex_labels[faces[:, 0]][face_index]
+    point_colors = np.empty((len(points), 3), np.uint8)
+    for k, tex in enumerate(textures):
+        sel = point_labels == k
+        point_colors[sel] = _to_uint8(tex(points[sel]))
+    return {
         "mesh_vertices": vertices,
         "mesh_faces": faces,
         "mesh_colors": vertex_colors,
         "points": points,
         "point_colors": point_colors,
         "point_normals": combined.face_normals[face_index],
-        "ground_truth": {
-            "part_transforms": transforms,
-            "joint_states": openings,
-            "point_part_labels": point_labels.astype(np.int16),
-            "vertex_part_labels": vertex_labels.astype(np.int16),
-        },
+        "point_part_labels": point_labels.astype(np.int16),
+        "vertex_part_labels": vertex_labels.astype(np.int16),
     }
 
 
 @dataclass(frozen=True)
-class _ConstantColor:
+class ConstantColor:
+    """A texture of one colour: (N, 3) points → (N, 3) RGB ``color`` (in [0, 1])."""
+
     color: np.ndarray
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) copies of the colour."""
         return np.broadcast_to(self.color, points.shape)
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -138,17 +139,55 @@ def write_sample(
     )
 
 
-def read_sample(folder: Path) -> Sample:
-    """Load one sample folder, checking every file; errors name the file and field."""
+@dataclass(frozen=True)
+class SampleFiles:
+    """The checked contents of a sample folder, before they become a :class:`Sample`.
+
+    Attributes:
+        meta: ``meta.json``.
+        camera: the camera of ``meta.json``.
+        rgb: (T, H, W, 3) uint8 frames.
+        labels: (T, H, W) uint8 label images.
+        depth: (T, H, W) float32 camera-z depth, metres (0 = no surface).
+        canonical: the canonical object (mesh and surface samples).
+        ground_truth: the arrays of ``ground_truth.npz``.
+    """
+
+    meta: dict[str, Any]
+    camera: Camera
+    rgb: np.ndarray
+    labels: np.ndarray
+    depth: np.ndarray
+    canonical: CanonicalObject
+    ground_truth: dict[str, np.ndarray]
+
+
+def read_sample_files(
+    folder: Path,
+    gt_keys: tuple[str, ...] = ("part_transforms", "joint_states", "point_part_labels", "vertex_part_labels"),
+    format_name: str = FORMAT,
+    format_version: int = FORMAT_VERSION,
+) -> SampleFiles:
+    """Read and check the files every synthetic sample folder has (module docstring).
+
+    Args:
+        folder: the sample folder.
+        gt_keys: arrays ``ground_truth.npz`` must hold.
+        format_name: the ``format`` ``meta.json`` must declare.
+        format_version: the ``format_version`` it must declare.
+
+    Raises:
+        DatasetError: a missing, unreadable or inconsistent file, naming the file (and field).
+    """
     meta_path = folder / "meta.json"
     if not meta_path.is_file():
         raise DatasetError(f"{meta_path}: missing (the sample folder is incomplete; regenerate with --force)")
     meta = read_json(meta_path)
     try:
-        if meta["format"] != FORMAT or meta["format_version"] != FORMAT_VERSION:
+        if meta["format"] != format_name or meta["format_version"] != format_version:
             raise DatasetError(
                 f"{meta_path}: format {meta['format']} v{meta['format_version']} "
-                f"is not {FORMAT} v{FORMAT_VERSION}"
+                f"is not {format_name} v{format_version}"
             )
         n_frames, width, height = int(meta["n_frames"]), int(meta["width"]), int(meta["height"])
         camera = Camera(
@@ -157,9 +196,6 @@ def read_sample(folder: Path) -> Sample:
             width,
             height,
         )
-        parts = meta["parts"]
-        fps, prompt, sample_id = float(meta["fps"]), str(meta["prompt"]), str(meta["id"])
-        floor = float(meta["scene"]["floor_height"])
     except (KeyError, TypeError, ValueError) as exc:
         raise DatasetError(f"{meta_path}: missing or malformed field {exc}") from None
     # More frames on disk than meta.json says is as wrong as fewer: a mismatched frame count.
@@ -179,12 +215,37 @@ def read_sample(folder: Path) -> Sample:
     )
     mesh = _read_mesh(folder / "canonical_object.ply")
     pts = _npz(folder / "canonical_points.npz", ("points", "colors", "normals"))
-    gt = _npz(
-        folder / "ground_truth.npz",
-        ("part_transforms", "joint_states", "point_part_labels", "vertex_part_labels"),
+    canonical = CanonicalObject(
+        vertices=mesh[0],
+        faces=mesh[1],
+        vertex_colors=mesh[2],
+        points=pts["points"],
+        point_colors=pts["colors"],
+        point_normals=pts["normals"],
     )
+    return SampleFiles(
+        meta=meta,
+        camera=camera,
+        rgb=rgb,
+        labels=labels,
+        depth=depth_mm.astype(np.float32) / DEPTH_SCALE,
+        canonical=canonical,
+        ground_truth=_npz(folder / "ground_truth.npz", gt_keys),
+    )
+
+
+def read_sample(folder: Path) -> Sample:
+    """Load one sample folder, checking every file; errors name the file and field."""
+    files = read_sample_files(folder)
+    meta, gt, labels = files.meta, files.ground_truth, files.labels
+    try:
+        parts = meta["parts"]
+        fps, prompt, sample_id = float(meta["fps"]), str(meta["prompt"]), str(meta["id"])
+        floor = float(meta["scene"]["floor_height"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DatasetError(f"{folder / 'meta.json'}: missing or malformed field {exc}") from None
     ground_truth = GroundTruth(
-        depth=(depth_mm.astype(np.float32) / DEPTH_SCALE),
+        depth=files.depth,
         part_masks=labels,
         part_transforms=gt["part_transforms"].astype(np.float64),
         joint_types=tuple(p["joint_type"] for p in parts),
@@ -195,22 +256,14 @@ def read_sample(folder: Path) -> Sample:
         vertex_part_labels=gt["vertex_part_labels"],
         part_names=tuple(p["name"] for p in parts),
     )
-    canonical = CanonicalObject(
-        vertices=mesh[0],
-        faces=mesh[1],
-        vertex_colors=mesh[2],
-        points=pts["points"],
-        point_colors=pts["colors"],
-        point_normals=pts["normals"],
-    )
     try:
         return Sample(
             id=sample_id,
-            video=rgb,
+            video=files.rgb,
             fps=fps,
-            camera=camera,
+            camera=files.camera,
             masks=Masks(object=labels > 0),
-            canonical_object=canonical,
+            canonical_object=files.canonical,
             prompt=prompt,
             scene=Scene(floor_height=floor),
             ground_truth=ground_truth,
@@ -231,6 +284,11 @@ def _read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise DatasetError(f"{path}: unreadable mesh ({exc})") from None
     colors = np.asarray(mesh.visual.vertex_colors)[:, :3].astype(np.uint8)
     return np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int32), colors
+
+
+def read_npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays of an npz file that must hold ``keys``; a missing or corrupt file raises DatasetError."""
+    return _npz(path, keys)
 
 
 def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:

@@ -1,0 +1,54 @@
+"""``synth-hoi``: seeded videos of an Anny human opening articulated objects, with GT and a pose prior.
+
+Light to import (the registry imports it to list datasets): the generator and its heavy dependencies
+(torch, anny, trimesh, embree, MuJoCo) load only when a set is generated or a sample is read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from arthoi_bench.api import DatasetError, DatasetSpec, Sample
+from arthoi_bench.api.method import suggest
+from arthoi_bench.datasets.synth_artic import SyntheticSet
+from arthoi_bench.datasets.synth_hoi.storage import FORMAT_VERSION, read_hoi_sample
+
+NAME = "synth-hoi"
+
+
+class SyntheticHOISet(SyntheticSet):
+    """A generated synth-hoi set on disk: ``<root>/synth-hoi/seed-<seed>/`` (format: docs/datasets.md)."""
+
+    def __init__(self, root: Path, seed: int, name: str = NAME) -> None:
+        super().__init__(root, seed, name)
+
+    def get(self, sample_id: str) -> Sample:
+        """Load one sample (inputs, pose prior and ground truth); errors name the file and field."""
+        if sample_id not in self._ids:
+            raise DatasetError(f"{self.name}: unknown sample '{sample_id}'{suggest(sample_id, self._ids)}")
+        return read_hoi_sample(self.root / sample_id)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """Name, format and generator versions, seed and manifest digest."""
+        return {**super().fingerprint(), "version": str(FORMAT_VERSION)}
+
+
+def _open(root: Path, seed: int) -> SyntheticHOISet:
+    return SyntheticHOISet(root, seed)
+
+
+def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = False) -> Path:
+    from arthoi_bench.datasets.synth_hoi.generator import generate_set
+
+    return generate_set(Path(root), seed, name=NAME, show_progress=show_progress, force=force)
+
+
+SPEC = DatasetSpec(
+    name=NAME,
+    description="An Anny human opening doors, drawers, fridges, cabinets, microwaves; GT motion + pose prior",
+    version=str(FORMAT_VERSION),
+    open=_open,
+    generate=_generate,
+    default_seed=0,
+)
