@@ -318,3 +318,31 @@ def test_leg_ik_puts_the_feet_on_their_targets(body):
         knee = joints[:, JOINT_INDEX[f"{side}_knee"]] - joints[:, JOINT_INDEX[f"{side}_hip"]]
         forward = np.stack([np.sin(orient[:, 2]), -np.cos(orient[:, 2])], axis=1)
         assert ((knee[:, :2] * forward).sum(1) > 0).all()  # knees bend forwards
+
+
+def test_arthoi_runs_stage_two_on_a_synth_hoi_sample(sample):
+    """End to end on the tiny sample: Stage I, contact targets, Stage II through Anny (few iterations)."""
+    from arthoi_bench.body import get_body_model
+    from arthoi_bench.methods.arthoi.method import SPEC
+    from arthoi_bench.runner import Context
+
+    inputs = sample.for_method(())
+    assert inputs.ground_truth is None and inputs.pose_prior is not None
+    overrides = {"write_outputs": "false", "iterations": "30", "human_iterations": "25",
+                 "human_batch_frames": "8", "human_gaussians": "300"}  # fmt: skip
+    config = SPEC.resolve_config(None, overrides)
+    result = SPEC.run(inputs, config, Context(seed=0, show_progress=False))
+    result.validate(n_points=len(sample.canonical_object.points))
+    motion = result.human_motion
+    assert motion is not None and motion.body_model == "anny"
+    prior = inputs.pose_prior.params
+    for name in ("transl", "global_orient", "pose"):
+        assert motion.params[name].shape == prior[name].shape and np.isfinite(motion.params[name]).all()
+    assert not np.allclose(motion.params["pose"], prior["pose"])  # Stage II moved the body
+    assert result.timings["stage2"] > 0 and np.isfinite(result.diagnostics["stage2_loss_curve"]).all()
+    vertices, joints = get_body_model("anny").forward(motion.params, motion.constants)
+    assert np.isfinite(vertices).all() and joints.shape[:2] == (sample.n_frames, 28)
+    # Off: no human motion, said in the log (not a silent prior pass-through).
+    off = SPEC.run(inputs, SPEC.resolve_config(None, {**overrides, "human_stage": "false"}),
+                   Context(seed=0, show_progress=False))  # fmt: skip
+    assert off.human_motion is None

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from arthoi_bench.api.method import Ablation, MethodSpec, RunContext
-from arthoi_bench.api.result import HOIResult, JointEstimate, ObjectMotion
+from arthoi_bench.api.result import HOIResult, HumanMotion, JointEstimate, ObjectMotion
 from arthoi_bench.api.sample import Sample
 from arthoi_bench.geometry.camera import project_points
 
@@ -452,6 +452,44 @@ def _static_result(
     )  # fmt: skip
 
 
+def _human_stage(
+    sample: Sample,
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    transforms: np.ndarray,
+    config: ArthoiConfig,
+    ctx: RunContext,
+    timings: dict[str, float],
+    diagnostics: dict[str, Any],
+) -> HumanMotion | None:
+    """Stage II when the sample has a pose prior and human masks (and ``human_stage``); None otherwise.
+
+    Fills ``timings["stage2"]`` and the Stage II diagnostics in place.
+    """
+    if sample.pose_prior is None or sample.masks.human is None:
+        return None
+    if not config.human_stage:
+        ctx.log(f"arthoi: sample '{sample.id}': Stage II off (human_stage=false); no human motion")
+        return None
+    from arthoi_bench.methods.arthoi.human_stage import run_human_stage
+
+    tic = time.perf_counter()
+    human = run_human_stage(
+        sample, cloud, part_of_gaussian, transforms, stage2_config(config, int(ctx.rng.integers(2**31))),
+        ctx.rng, human_gaussians=config.human_gaussians, backend=config.backend,
+    )  # fmt: skip
+    timings["stage2"] = time.perf_counter() - tic
+    n_targets, n_contact = len(human.targets.targets), int(human.targets.contact_frames.sum())
+    diagnostics["stage2_loss_curve"] = human.loss_curve
+    diagnostics["n_contact_targets"] = n_targets
+    diagnostics["n_contact_frames"] = n_contact
+    ctx.log(
+        f"arthoi: sample '{sample.id}': stage II {timings['stage2']:.1f} s, {n_targets} contact targets "
+        f"on {n_contact} frames"
+    )
+    return human.motion
+
+
 def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     """ArtHOI object reconstruction: segmentation + Stage I (see the module docstring).
 
@@ -499,8 +537,13 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     if not is_dynamic.any() or is_dynamic.all():
         what = "no" if not is_dynamic.any() else "every"
         ctx.log(f"arthoi: sample '{sample.id}': segmentation found {what} Gaussian moving; static result")
+        static = _static_result(sample, 1, timings, diagnostics)
+        still = np.zeros(len(cloud), dtype=np.int64)  # one static part: no contact frames, no targets
+        human_motion = _human_stage(
+            sample, cloud, still, static.object_motion.part_transforms, config, ctx, timings, diagnostics
+        )
         timings["total"] = time.perf_counter() - start
-        return _static_result(sample, 1, timings, diagnostics)
+        return dataclasses.replace(static, human_motion=human_motion)
 
     pairs = _gaussian_pairs(
         np.asarray(segmentation.binding_pairs, dtype=np.int64), sample.canonical_object.points, cloud,
@@ -533,27 +576,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     if outputs:
         timings["outputs"] = time.perf_counter() - tic
         diagnostics["outputs"] = outputs
-    human_motion = None
-    if config.human_stage and sample.pose_prior is not None and sample.masks.human is not None:
-        from arthoi_bench.methods.arthoi.human_stage import run_human_stage
-
-        tic = time.perf_counter()
-        human = run_human_stage(
-            sample, cloud, part_of_gaussian, transforms, stage2_config(config, int(ctx.rng.integers(2**31))),
-            ctx.rng, human_gaussians=config.human_gaussians, backend=config.backend,
-        )  # fmt: skip
-        timings["stage2"] = time.perf_counter() - tic
-        human_motion = human.motion
-        diagnostics["stage2_loss_curve"] = human.loss_curve
-        diagnostics["n_contact_targets"] = len(human.targets.targets)
-        diagnostics["n_contact_frames"] = int(human.targets.contact_frames.sum())
-        n_targets, n_contact = len(human.targets.targets), int(human.targets.contact_frames.sum())
-        ctx.log(
-            f"arthoi: sample '{sample.id}': stage II {timings['stage2']:.1f} s, {n_targets} contact targets "
-            f"on {n_contact} frames"
-        )
-    elif sample.pose_prior is not None and not config.human_stage:
-        ctx.log(f"arthoi: sample '{sample.id}': Stage II off (human_stage=false); no human motion")
+    human_motion = _human_stage(
+        sample, cloud, part_of_gaussian, transforms, config, ctx, timings, diagnostics
+    )
     joint_names = ", ".join(j.joint_type if j is not None else "none" for j in joints)
     ctx.log(
         f"arthoi: sample '{sample.id}': {n_parts} moving part(s), {int(is_dynamic.sum())}/{len(cloud)} "
