@@ -376,9 +376,18 @@ def set_folder(root: Path, name: str, seed: int) -> Path:
 
 def is_complete(folder: Path, config: SynthConfig | None = None) -> bool:
     """Whether ``folder`` holds a complete set of the current versions (and of ``config``, if given)."""
+    return manifest_is_current(folder, config, GENERATOR_VERSION, FORMAT_VERSION)
+
+
+def manifest_is_current(folder: Path, config: Any, generator_version: int, format_version: int) -> bool:
+    """Whether ``folder/manifest.json`` records a finished set of these versions (and this config).
+
+    Shared by the synthetic datasets' ``is_complete``: a missing or corrupt manifest, another config (a
+    dataclass, compared as JSON) or another generator/format version all mean "regenerate".
+    """
     from arthoi_bench.fileio import read_json
 
-    path = folder / "manifest.json"
+    path = Path(folder) / "manifest.json"
     if not path.is_file():
         return False
     try:
@@ -387,10 +396,8 @@ def is_complete(folder: Path, config: SynthConfig | None = None) -> bool:
         return False
     if config is not None and manifest.get("config") != json.loads(json.dumps(dataclasses.asdict(config))):
         return False
-    return (
-        manifest.get("generator_version") == GENERATOR_VERSION
-        and manifest.get("format_version") == FORMAT_VERSION
-    )
+    versions = (manifest.get("generator_version"), manifest.get("format_version"))
+    return versions == (generator_version, format_version)
 
 
 def generate_set(

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import multiprocessing
 import os
 import shutil
@@ -498,21 +497,9 @@ def set_folder(root: Path, seed: int, name: str = NAME) -> Path:
 
 def is_complete(folder: Path, config: SynthHOIConfig | None = None) -> bool:
     """Whether ``folder`` holds a complete set of the current versions (and of ``config``, if given)."""
-    from arthoi_bench.fileio import read_json
+    from arthoi_bench.datasets.synth_artic.generator import manifest_is_current
 
-    path = folder / "manifest.json"
-    if not path.is_file():
-        return False
-    try:
-        manifest = read_json(path)
-    except Exception:  # a corrupt manifest means an incomplete set: regenerate
-        return False
-    if config is not None and manifest.get("config") != json.loads(json.dumps(dataclasses.asdict(config))):
-        return False
-    return (
-        manifest.get("generator_version") == GENERATOR_VERSION
-        and manifest.get("format_version") == FORMAT_VERSION
-    )
+    return manifest_is_current(folder, config, GENERATOR_VERSION, FORMAT_VERSION)
 
 
 def generate_set(
