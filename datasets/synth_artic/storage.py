@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -234,6 +235,37 @@ def read_sample_files(
     )
 
 
+def articulation_ground_truth(
+    gt: Mapping[str, np.ndarray],
+    parts: Sequence[Mapping[str, Any]],
+    depth: np.ndarray,
+    part_masks: np.ndarray,
+    **extra: Any,
+) -> GroundTruth:
+    """The object's ground truth from ``ground_truth.npz`` arrays and ``meta.json``'s ``parts``.
+
+    Args:
+        gt: the checked ``ground_truth.npz`` arrays.
+        parts: ``meta["parts"]`` (name, joint_type, axis, pivot per part).
+        depth: (T, H, W) depth, metres.
+        part_masks: (T, H, W) uint8 part labels (0 background, 1 + k part k).
+        extra: further :class:`GroundTruth` fields (a human's motion and contacts).
+    """
+    return GroundTruth(
+        depth=depth,
+        part_masks=part_masks,
+        part_transforms=gt["part_transforms"].astype(np.float64),
+        joint_types=tuple(p["joint_type"] for p in parts),
+        joint_axes=np.asarray([p["axis"] for p in parts], float),
+        joint_pivots=np.asarray([p["pivot"] for p in parts], float),
+        joint_states=gt["joint_states"].astype(np.float64),
+        point_part_labels=gt["point_part_labels"],
+        vertex_part_labels=gt["vertex_part_labels"],
+        part_names=tuple(p["name"] for p in parts),
+        **extra,
+    )
+
+
 def read_sample(folder: Path) -> Sample:
     """Load one sample folder, checking every file; errors name the file and field."""
     files = read_sample_files(folder)
@@ -244,18 +276,7 @@ def read_sample(folder: Path) -> Sample:
         floor = float(meta["scene"]["floor_height"])
     except (KeyError, TypeError, ValueError) as exc:
         raise DatasetError(f"{folder / 'meta.json'}: missing or malformed field {exc}") from None
-    ground_truth = GroundTruth(
-        depth=files.depth,
-        part_masks=labels,
-        part_transforms=gt["part_transforms"].astype(np.float64),
-        joint_types=tuple(p["joint_type"] for p in parts),
-        joint_axes=np.asarray([p["axis"] for p in parts], float),
-        joint_pivots=np.asarray([p["pivot"] for p in parts], float),
-        joint_states=gt["joint_states"].astype(np.float64),
-        point_part_labels=gt["point_part_labels"],
-        vertex_part_labels=gt["vertex_part_labels"],
-        part_names=tuple(p["name"] for p in parts),
-    )
+    ground_truth = articulation_ground_truth(gt, parts, files.depth, labels)
     try:
         return Sample(
             id=sample_id,

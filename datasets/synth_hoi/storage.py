@@ -26,10 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from arthoi_bench.api import DatasetError, GroundTruth, Masks, PosePrior, Sample, Scene, ValidationError
+from arthoi_bench.api import DatasetError, Masks, PosePrior, Sample, Scene, ValidationError
 from arthoi_bench.api.validation import check_array
 from arthoi_bench.body.anny_model import PHENOTYPE_LABELS, POSE_JOINTS
-from arthoi_bench.datasets.synth_artic.storage import read_npz, read_sample_files, write_sample
+from arthoi_bench.datasets.synth_artic.storage import (
+    articulation_ground_truth,
+    read_npz,
+    read_sample_files,
+    write_sample,
+)
 from arthoi_bench.fileio import atomic_save_npz
 
 FORMAT = "arthoi-bench/synthetic-hoi-set"
@@ -116,17 +121,8 @@ def read_hoi_sample(folder: Path) -> Sample:
     prior = _body_arrays(folder / "pose_prior.npz", (*_BODY_KEYS, "foot_contacts"), sizes)
     human = labels == HUMAN_LABEL
     part_masks = np.where(human, 0, labels).astype(np.uint8)
-    ground_truth = GroundTruth(
-        depth=files.depth,
-        part_masks=part_masks,
-        part_transforms=gt["part_transforms"].astype(np.float64),
-        joint_types=tuple(p["joint_type"] for p in parts),
-        joint_axes=np.asarray([p["axis"] for p in parts], float),
-        joint_pivots=np.asarray([p["pivot"] for p in parts], float),
-        joint_states=gt["joint_states"].astype(np.float64),
-        point_part_labels=gt["point_part_labels"],
-        vertex_part_labels=gt["vertex_part_labels"],
-        part_names=tuple(p["name"] for p in parts),
+    ground_truth = articulation_ground_truth(
+        gt, parts, files.depth, part_masks,
         human_motion={
             "body_model": body_model,
             **{k: motion[k].astype(np.float64) for k in ("transl", "global_orient", "pose")},
