@@ -204,9 +204,11 @@ def run_human_stage(
         foot_contacts = np.stack([contacts[:, 0] | contacts[:, 1], contacts[:, 2] | contacts[:, 3]], axis=1)
     n_dynamic = int((part > 0).sum())
     chosen = np.sort(rng.choice(n_dynamic, size=min(collision_points, n_dynamic), replace=False))
+    # L_c's object points per frame, posed once (Stage II reads them every iteration).
+    collision = np.stack([dynamic_points(t)[chosen] for t in range(sample.n_frames)]) if n_dynamic else None
 
     def object_points(t: int) -> np.ndarray:
-        return dynamic_points(t)[chosen]
+        return collision[t]
 
     render_loss = None
     n_gaussians = 0
