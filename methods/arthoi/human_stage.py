@@ -118,6 +118,7 @@ def _object_views(
     """Per-frame silhouettes (T, H, W) of the reconstructed object and t ↦ its moving Gaussians' centres."""
     import torch
 
+    from arthoi_bench.methods.arthoi.object_gaussians import posed_means
     from arthoi_bench.render.gaussians import rasterize, transform_gaussians
 
     camera = sample.camera
@@ -141,12 +142,7 @@ def _object_views(
             silhouettes[t] = out.alpha.numpy() > 0.5
 
     def dynamic_points(t: int) -> np.ndarray:
-        points = []
-        for k in range(len(moving)):
-            on_part = part_of_gaussian == k + 1
-            pose = moving[k, t]
-            points.append(cloud.means[on_part] @ pose[:3, :3].T + pose[:3, 3])
-        return np.concatenate(points) if points else np.zeros((0, 3))
+        return posed_means(cloud.means, part_of_gaussian, moving[:, t])[part_of_gaussian > 0]
 
     return silhouettes, dynamic_points
 

@@ -47,6 +47,26 @@ class GaussianCloud:
         return GaussianCloud(*(getattr(self, f.name)[index] for f in fields(self)))
 
 
+def posed_means(means: np.ndarray, part_of_gaussian: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Gaussian centres with part k moved by ``poses[k − 1]`` (part 0, the static base, stays).
+
+    Args:
+        means: (N, 3) canonical centres, metres.
+        part_of_gaussian: (N,) int part, 0 static, 1 … K moving.
+        poses: (K, 4, 4) canonical → world transforms of the moving parts.
+
+    Returns:
+        (N, 3) world centres, metres.
+    """
+    from arthoi_bench.geometry.rotations import apply_transform
+
+    moved = np.array(means, dtype=np.float64, copy=True)
+    for k, pose in enumerate(np.asarray(poses, dtype=np.float64), start=1):
+        on_part = part_of_gaussian == k
+        moved[on_part] = apply_transform(pose, moved[on_part])
+    return moved
+
+
 def quat_from_normals(normals: np.ndarray) -> np.ndarray:
     """Quaternions (wxyz) of rotations taking +z to each unit normal (shortest arc).
 

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from arthoi_bench.geometry.camera import project_points
+from arthoi_bench.methods.arthoi.object_gaussians import posed_means
 from arthoi_bench.methods.common.point_tracking import PointTracker, sample_track_points
 
 if TYPE_CHECKING:
@@ -217,10 +218,7 @@ class TrackRefresher:
         coverage = part_coverage(
             self.cloud, self.part_of_gaussian, poses, self.K, self.world2cam, width, height, self.backend
         )
-        means = self.cloud.means.copy()
-        for k, pose in enumerate(np.asarray(poses), start=1):
-            on_part = self.part_of_gaussian == k
-            means[on_part] = means[on_part] @ pose[:3, :3].T + pose[:3, 3]
+        means = posed_means(self.cloud.means, self.part_of_gaussian, poses)
         uv, _ = project_points(means, self.K, self.world2cam)
         added = False
         for k in due:
