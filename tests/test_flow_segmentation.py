@@ -324,6 +324,30 @@ def test_unchanged_pixels_static_background_moving_square():
         unchanged_pixels(video, masks[:-1].copy())
 
 
+def test_unchanged_pixels_ignores_frames_where_an_occluder_covers_the_pixel():
+    texture = np.zeros((HEIGHT, WIDTH, 3), dtype=np.uint8)
+    texture[(np.arange(HEIGHT) % 8) < 4] = 200  # textured and static everywhere
+    n_frames = 10
+    video = np.repeat(texture[None], n_frames, axis=0).copy()
+    masks = np.ones((n_frames, HEIGHT, WIDTH), dtype=bool)
+    occluders = np.zeros_like(masks)
+    occluders[2:6, 10:30, 10:30] = True  # a hand over the static surface in 4 of the 9 other frames
+    occluders[1:9, 40:50, 40:50] = True  # … and one that covers another patch in 8 of them
+    for t in range(n_frames):
+        video[t][occluders[t]] = 90
+        masks[t] &= ~occluders[t]  # the object mask is the visible object
+    interior = (slice(12, 28), slice(12, 28))
+    rows = (np.arange(HEIGHT) % 4 == 0) | (np.arange(HEIGHT) % 4 == 3)  # stripe edges: textured
+    plain = unchanged_pixels(video, masks, 0)
+    aware = unchanged_pixels(video, masks, 0, occluders=occluders)
+    assert not plain[interior].any()  # covered in 4 frames: a change without the occluders
+    assert aware[interior][rows[12:28]].all()  # seen unchanged in the 5 frames it is not covered
+    assert not aware[42:48, 42:48].any()  # seen in 1 of 9 frames only (< min_observed)
+    np.testing.assert_array_equal(aware[60:], plain[60:])  # never covered: the same answer
+    with pytest.raises(ValidationError, match="occluder masks"):
+        unchanged_pixels(video, masks, 0, occluders=occluders[:-1])
+
+
 def test_change_veto_removes_static_pixels_only(cabinet):
     import dataclasses
 

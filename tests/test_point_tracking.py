@@ -8,7 +8,9 @@ import pytest
 from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.methods.common.point_tracking import (
     LucasKanadeTracker,
+    OccluderAwareTracker,
     TracksFileTracker,
+    dilate_masks,
     frame_range,
     normalise_contrast,
     sample_track_points,
@@ -119,6 +121,48 @@ def test_forward_backward_check_drops_changed_region(video, query_points):
     assert inside.sum() >= 5 and outside.sum() >= 20
     assert not visible[1, inside].any()
     assert visible[1, outside].mean() > 0.95
+
+
+def test_dilate_masks_grows_by_a_disc():
+    masks = np.zeros((2, 21, 21), dtype=bool)
+    masks[0, 10, 10] = True
+    grown = dilate_masks(masks, 3.0)
+    rows, cols = np.nonzero(grown[0])
+    assert np.hypot(rows - 10, cols - 10).max() <= 3.0 + 1e-9 and grown[0].sum() > 25
+    assert grown[0, 10, 13] and grown[0, 13, 10] and not grown[0, 10, 14]
+    assert not grown[1].any()
+    np.testing.assert_array_equal(dilate_masks(masks, 0.0), masks)
+
+
+def test_occluder_aware_tracker_ends_tracks_that_come_near_the_occluder(video, query_points):
+    """A box covers the middle of frames 2–3 only: points that pass near it are lost from then on."""
+    occluders = np.zeros(video.shape[:3], dtype=bool)
+    occluders[2:4, 40:56, 50:78] = True  # rows 40–55, columns 50–77
+    inner = LucasKanadeTracker()
+    tracks, visible = inner.track(video, query_points, 0, 5)
+    wrapped = OccluderAwareTracker(inner, occluders, margin_px=2.0)
+    tracks_o, visible_o = wrapped.track(video, query_points, 0, 5)
+    np.testing.assert_array_equal(tracks_o, tracks)  # positions untouched
+    # Expected: lost from the first of frames 2, 3 where the tracked position is on the grown box.
+    first_near = np.full(len(query_points), 99)
+    for t in (3, 2):
+        u, v = np.rint(tracks[t, :, 0]).astype(int), np.rint(tracks[t, :, 1]).astype(int)
+        gap_u, gap_v = np.maximum.reduce([50 - u, 0 * u, u - 77]), np.maximum.reduce([40 - v, 0 * v, v - 55])
+        on_box = (np.hypot(gap_u, gap_v) <= 2.0) & visible[t]
+        first_near[on_box] = t
+    near = first_near < 99
+    assert near.sum() >= 5 and (~near).sum() >= 50
+    expected = visible & (np.arange(6)[:, None] < first_near[None])
+    np.testing.assert_array_equal(visible_o, expected)  # and never back, though the box left
+    # Backwards tracking reads the occluders of the frames it answers (5, 4, 3, 2, …).
+    _, back = wrapped.track(video, tracks[5], 5, 0)
+    _, back_inner = inner.track(video, tracks[5], 5, 0)
+    assert not back[3:, near].any() and back_inner[3:, near].mean() > 0.8
+    assert wrapped.win_size == inner.win_size  # the wrapped tracker's settings show through
+    with pytest.raises(ValidationError, match="occluder masks for a video"):
+        wrapped.track(video[:4], query_points, 0, 3)
+    with pytest.raises(ValidationError, match=r"\(T, H, W\)"):
+        OccluderAwareTracker(inner, occluders[0], 2.0)
 
 
 def test_points_leaving_the_image_stay_lost():

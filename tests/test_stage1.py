@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -183,7 +184,7 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     w2c = torch.as_tensor(camera.world2cam)
     full = rasterize(*args, w2c, torch.as_tensor(camera.K), WIDTH, HEIGHT).rgb
     mask = sample.masks.object[0]
-    K, width, height, target, target_mask, n_pixels = _render_grid(
+    K, width, height, target, target_mask, n_pixels, _ = _render_grid(
         camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop_margin_px=2)
     )
     assert n_pixels == width * height
@@ -194,7 +195,7 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     np.testing.assert_allclose(cropped.numpy(), full[y0 : y0 + height, x0 : x0 + width].numpy(), atol=1e-5)
     np.testing.assert_array_equal(target_mask.numpy(), mask[y0 : y0 + height, x0 : x0 + width])
     # Half resolution: the principal point maps pixel centres, (c + ½)/2 − ½.
-    K_half, w_half, h_half, _, _, _ = _render_grid(
+    K_half, w_half, h_half, *_ = _render_grid(
         camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop=False, resolution_scale=0.5)
     )
     assert (w_half, h_half) == (WIDTH // 2, HEIGHT // 2)
@@ -443,8 +444,9 @@ def test_crop_to_part_renders_less_but_optimises_the_same(door_scene) -> None:  
     camera = sample.camera
     uv, _ = project_points_np(cloud.means, camera)
     config = Stage1Config(crop_margin_px=2)
-    _, w_obj, h_obj, *_, n_obj = _render_grid(camera, sample.video[1], sample.masks.object[1], uv, config)
-    _, w_part, h_part, *_, n_part = _render_grid(
+    frame, mask = sample.video[1], sample.masks.object[1]
+    _, w_obj, h_obj, _, _, n_obj, _ = _render_grid(camera, frame, mask, uv, config)
+    _, w_part, h_part, _, _, n_part, _ = _render_grid(
         camera, sample.video[1], sample.masks.object[1], uv, config, uv[is_dynamic]
     )
     assert w_part * h_part < 0.8 * w_obj * h_obj
@@ -470,3 +472,56 @@ def project_points_np(points: np.ndarray, camera: Camera) -> tuple[np.ndarray, n
     from arthoi_bench.geometry.camera import project_points
 
     return project_points(points, camera.K, camera.world2cam)
+
+
+def test_silhouette_ignores_the_pixels_an_occluder_covers(door_scene) -> None:  # noqa: ANN001
+    """A "hand" in front of the door's free edge: the object mask is 0 there, the door is behind it.
+
+    Without the occluder the silhouette term pulls the door out from under the hand (it ends > 5° off);
+    with the human mask those pixels say nothing and Stage I follows the door as without a hand.
+    """
+    from arthoi_bench.geometry.camera import project_points
+
+    sample, cloud, is_dynamic, _, _, pairs, gt = door_scene
+    n_frames, height, width = sample.masks.object.shape
+    uv, _ = project_points(cloud.means[is_dynamic], sample.camera.K, sample.camera.world2cam)
+    hand = np.zeros((n_frames, height, width), dtype=bool)
+    u0, v0, v1 = np.percentile(uv[:, 0], 75), *np.percentile(uv[:, 1], [30, 70])
+    hand[:, int(v0) : int(v1), int(u0) : int(uv[:, 0].max()) + 4] = True
+    video = sample.video.copy()
+    video[hand] = 30  # the hand's colour
+    masks = SimpleNamespace(object=sample.masks.object & ~hand, human=hand)
+    occluded = SimpleNamespace(video=video, masks=masks, camera=sample.camera)
+    config = Stage1Config(use_Ltr=False)
+    aware = run_stage1(occluded, cloud, is_dynamic, None, None, pairs, config)
+    naive = run_stage1(
+        occluded, cloud, is_dynamic, None, None, pairs, dataclasses.replace(config, occluder_aware=False)
+    )
+    assert _errors_deg(aware.part_transforms, gt).max() < 1.5
+    assert _errors_deg(naive.part_transforms, gt).max() > 5.0
+
+
+def test_render_grid_seen_weight_is_the_uncovered_part_of_the_crop(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import _render_grid
+
+    sample = door_scene[0]
+    height, width = sample.masks.object.shape[1:]
+    occluder = np.zeros((height, width), dtype=bool)
+    occluder[10:20, 20:30] = True
+    uv = np.array([[15.0, 8.0], [50.0, 40.0]])
+    config = Stage1Config(crop_margin_px=2)
+    K, w, h, _, _, _, seen = _render_grid(
+        sample.camera, sample.video[0], sample.masks.object[0], uv, config, None, occluder
+    )
+    x0, y0 = (
+        int(round(sample.camera.K[0, 2] - float(K[0, 2]))),
+        int(round(sample.camera.K[1, 2] - float(K[1, 2]))),
+    )
+    np.testing.assert_array_equal(seen.numpy(), 1.0 - occluder[y0 : y0 + h, x0 : x0 + w])
+    half = dataclasses.replace(config, resolution_scale=0.5)
+    *_, seen_half = _render_grid(
+        sample.camera, sample.video[0], sample.masks.object[0], uv, half, None, occluder
+    )
+    assert abs(float(seen_half.mean()) - float(seen.mean())) < 0.02  # area-resampled: the same share
+    *_, no_occluder = _render_grid(sample.camera, sample.video[0], sample.masks.object[0], uv, config)
+    assert bool((no_occluder == 1).all())

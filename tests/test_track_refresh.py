@@ -96,3 +96,53 @@ def test_part_coverage_moves_the_parts_and_batches_labels() -> None:
         assert coverage.part_weight[k, v, u] > 0.9, k
         assert coverage.part_weight[:, v, u].sum() < 1.0 + 1e-5
     assert (coverage.gaussian_weight > 0).all()
+
+
+def test_part_interior_keeps_clear_of_the_outline_and_falls_back_on_small_parts() -> None:
+    from arthoi_bench.methods.arthoi.track_refresh import part_interior
+
+    weight = np.zeros((HEIGHT, WIDTH))
+    weight[10:30, 20:44] = 1.0  # the part: rows 10–29, columns 20–43
+    mask = np.ones((HEIGHT, WIDTH), dtype=bool)
+    mask[18:22, 38:44] = False  # a hand over its right edge (not in the observed object mask)
+    inner = part_interior(weight, mask, 4.0)
+    rows, cols = np.nonzero(inner)
+    assert rows.min() == 14 and rows.max() == 25 and cols.min() == 24  # 4 px inside the outline
+    assert not inner[18:22, 34:].any() and not inner[14:26, 38:].any()  # and 4 px from the hand
+    assert inner[14, 30] and inner[25, 30] and inner[20, 24]
+    # A part 5 px wide has no pixel 4 px inside: the largest radius that leaves some (2 px) is used.
+    thin = np.zeros((HEIGHT, WIDTH))
+    thin[10:30, 20:25] = 0.7
+    fallback = part_interior(thin, np.ones((HEIGHT, WIDTH), dtype=bool), 4.0)
+    assert np.nonzero(fallback)[1].tolist() == [22] * 16 and fallback.sum() == 16
+    assert not part_interior(np.full((HEIGHT, WIDTH), 0.4), mask, 4.0).any()  # weight < ½: not the part
+
+
+def test_seed_tracks_binds_points_in_the_region_to_candidate_gaussians() -> None:
+    from arthoi_bench.methods.arthoi.track_refresh import seed_tracks
+
+    rng = np.random.default_rng(0)
+    video = np.repeat(rng.integers(0, 255, (1, HEIGHT, WIDTH, 3), dtype=np.uint8), 4, axis=0)
+    v, u = np.mgrid[0:HEIGHT, 0:WIDTH]
+    uv = np.column_stack([u.ravel(), v.ravel()]).astype(float) + 0.3  # one "Gaussian" per pixel
+    region = np.zeros((HEIGHT, WIDTH), dtype=bool)
+    region[10:30, 10:30] = True
+    candidates = np.flatnonzero(u.ravel() < 20)  # only the left half of the region may bind
+
+    class Still:  # a tracker for a still video that loses every point in the top rows at the start
+        def track(self, video, points, t_src, t_tgt):  # noqa: ANN001, ANN202
+            n = abs(t_tgt - t_src) + 1
+            seen = np.ones((n, len(points)), dtype=bool)
+            seen[:, points[:, 1] < 14] = False
+            return np.repeat(points[None], n, axis=0), seen
+
+    tracks, gaussians = seed_tracks(video, 1, region, uv, candidates, Still(), 50, match_px=1.0)
+    assert tracks.shape == (4, len(gaussians), 2) and 10 <= len(gaussians) <= 50
+    assert np.isnan(tracks[0]).all() and np.isfinite(tracks[1:]).all()
+    assert np.isin(gaussians, candidates).all()
+    points = tracks[1]
+    assert (points[:, 0] < 20.5).all() and (points[:, 1] >= 14).all()  # bound left half; unseen dropped
+    distance = np.linalg.norm(uv[gaussians] - points, axis=1)
+    assert (distance <= 1.0).all() and np.isclose(distance, np.hypot(0.3, 0.3)).mean() > 0.5
+    empty = seed_tracks(video, 1, np.zeros_like(region), uv, candidates, Still(), 50, 1.0)
+    assert empty[0].shape == (4, 0, 2) and empty[1].shape == (0,)

@@ -31,7 +31,9 @@ from arthoi_bench.geometry.camera import backproject_pixels, project_points
 from arthoi_bench.methods.arthoi.prompt_segmenter import GrabCutSegmenter, PromptSegmenter
 from arthoi_bench.methods.common.point_tracking import (
     LucasKanadeTracker,
+    OccluderAwareTracker,
     PointTracker,
+    dilate_masks,
     sample_track_points,
 )
 
@@ -500,6 +502,8 @@ def unchanged_pixels(
     threshold: float = 8.0,
     min_frames: int = 3,
     detectable_motion_px: float = 3.0,
+    occluders: np.ndarray | None = None,
+    min_observed: float = 0.5,
 ) -> np.ndarray:
     """Pixels of the object at ``t_ref`` whose appearance never changes: evidence of the static part.
 
@@ -517,6 +521,10 @@ def unchanged_pixels(
     A moved texture can also match the old one by chance along thin curves of equal colour; an opening
     with a 3 × 3 square keeps only unchanged regions at least 3 pixels wide.
 
+    With ``occluders`` (the human's masks), a frame where an occluder covers the pixel says nothing
+    about the surface behind it and is not counted either way; a pixel must then be seen (not
+    occluded) in at least ``min_observed`` of the other frames to be unchanged.
+
     Args:
         video: (T, H, W, 3) uint8.
         object_masks: (T, H, W) bool object masks.
@@ -526,6 +534,8 @@ def unchanged_pixels(
         threshold: difference (0–255) in any RGB channel that counts as a change.
         min_frames: a pixel must change in at least this many frames.
         detectable_motion_px: the texture gate (see above), pixels.
+        occluders: (T, H, W) bool masks of what may cover the object (the human), or None.
+        min_observed: with ``occluders``, the smallest fraction of the other frames a pixel is seen in.
 
     Returns:
         (H, W) bool, True where the textured object pixel at ``t_ref`` stays unchanged through the video.
@@ -545,18 +555,32 @@ def unchanged_pixels(
         colour = np.asarray(frame, dtype=np.float32)
         return cv2.GaussianBlur(colour, (0, 0), blur_sigma_px) if blur_sigma_px > 0 else colour
 
+    covered = None
+    if occluders is not None:
+        covered = np.asarray(occluders, dtype=bool)
+        if covered.shape != masks.shape:
+            raise ValidationError(
+                f"unchanged_pixels: occluder masks {covered.shape} and object masks {masks.shape} differ"
+            )
     reference = blurred(video[t_ref])
     changes = np.zeros(masks.shape[1:], dtype=np.int32)
+    observed = np.zeros(masks.shape[1:], dtype=np.int32)
     for t in range(len(video)):
         if t == t_ref:
             continue
         difference = np.abs(blurred(video[t]) - reference).max(axis=-1)  # the most-changed channel
-        changes += (difference > threshold) | ~masks[t]
+        changed = (difference > threshold) | ~masks[t]
+        seen = np.ones_like(changed) if covered is None else ~covered[t]
+        changes += changed & seen
+        observed += seen
     grey = to_gray(video[t_ref]).astype(np.float32)
     grey = cv2.GaussianBlur(grey, (0, 0), blur_sigma_px) if blur_sigma_px > 0 else grey
     gradient = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)) / 8.0
     textured = gradient >= threshold / detectable_motion_px  # Sobel / 8: grey levels per pixel
-    unchanged = (masks[t_ref] & textured & (changes < min_frames)).astype(np.uint8)
+    unchanged = masks[t_ref] & textured & (changes < min_frames)
+    if covered is not None:
+        unchanged &= observed >= min_observed * max(len(video) - 1, 1)
+    unchanged = unchanged.astype(np.uint8)
     # A moved texture can match the old one by chance along thin iso-colour curves: keep only regions
     # at least 3 × 3 pixels wide (morphological opening).
     unchanged = cv2.morphologyEx(unchanged, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -748,6 +772,12 @@ class FlowSegmentationConfig:
             similarly textured static surfaces).
         change_threshold: grey-level change of :func:`unchanged_pixels`.
         change_min_frames: frames a pixel must change in (:func:`unchanged_pixels`).
+        occluder_aware: with human masks, tracks are dropped from the frame they come within
+            ``occluder_margin_px`` of the human (:class:`OccluderAwareTracker`) and the change veto
+            ignores frames where the human covers a pixel (beyond the paper).
+        occluder_margin_px: clearance from the human's mask, pixels. Half the 15-pixel window (7) would
+            keep the window clear of the hand, but on the synth-hoi metaworld drawer, which the person
+            stands in front of, it ended every track; the forward–backward check catches the rest.
         max_parts: at most this many moving parts (:func:`motion_groups`; 1: the paper's single part).
         group_inlier_px: RANSAC inlier distance of :func:`motion_groups`, pixels.
         seed: seeds point sampling and k-means.
@@ -775,6 +805,8 @@ class FlowSegmentationConfig:
     change_veto: bool = True
     change_threshold: float = 8.0
     change_min_frames: int = 3
+    occluder_aware: bool = True
+    occluder_margin_px: float = 3.0
     max_parts: int = 3
     group_inlier_px: float = 3.0
     seed: int = 0
@@ -846,7 +878,8 @@ def segment_parts(
 ) -> SegmentationResult:
     """Flow-based part segmentation of a Sample's canonical object (stages 1–8 of this module).
 
-    Reads only inputs: ``video``, ``masks.object``, ``camera`` and ``canonical_object``.
+    Reads only inputs: ``video``, ``masks.object``, ``masks.human`` (when there is one), ``camera`` and
+    ``canonical_object``.
 
     Args:
         sample: the sample (as a method sees it).
@@ -866,6 +899,9 @@ def segment_parts(
     rng = np.random.default_rng(config.seed)
     video, object_masks, camera = sample.video, sample.masks.object, sample.camera
     canonical = sample.canonical_object
+    occluders = sample.masks.human if config.occluder_aware else None
+    if occluders is not None:
+        tracker = OccluderAwareTracker(tracker, occluders, config.occluder_margin_px)
 
     t_src, t_tgt = select_frames(
         video, object_masks, tracker, t_src=config.t_src, tau_d=config.tau_d,
@@ -941,7 +977,8 @@ def segment_parts(
     n_vetoed = 0
     if config.change_veto:
         unchanged = unchanged_pixels(
-            video, object_masks, 0, threshold=config.change_threshold, min_frames=config.change_min_frames
+            video, object_masks, 0, threshold=config.change_threshold, min_frames=config.change_min_frames,
+            occluders=None if occluders is None else dilate_masks(occluders, 1.0),  # its blended edge too
         )
         n_vetoed = int((dynamic_mask & unchanged).sum())
         dynamic_mask &= ~unchanged

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
     from arthoi_bench.methods.arthoi.stage1 import Stage1Config, Stage1Result
     from arthoi_bench.methods.arthoi.stage2 import Stage2Config
-    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+    from arthoi_bench.methods.common.point_tracking import PointTracker
 
 __all__ = [
     "SPEC",
@@ -101,6 +101,16 @@ class StageOptions:
     track_refresh_gap: int = field(default=5, metadata={"help": "frames between two re-seedings of a part"})
     track_refresh_stride: int = field(
         default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
+    )
+    occluder_aware: bool = field(
+        default=True,
+        metadata={
+            "help": "with a human mask: tracks end where they come near the human, and the segmentation's "
+            "change veto and Stage I's silhouette ignore the pixels it covers"
+        },
+    )
+    occluder_margin_px: float = field(
+        default=3.0, metadata={"help": "tracks end within this many pixels of the human's mask"}
     )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
@@ -256,20 +266,27 @@ def build_cloud(
     return cloud, curve
 
 
-def loss_tracker(config: StageOptions, keyframe_stride: int | None = None) -> LucasKanadeTracker:
+def loss_tracker(
+    config: StageOptions, keyframe_stride: int | None = None, occluders: np.ndarray | None = None
+) -> PointTracker:
     """The tracker of the L_tr tracks (``track_window_px``, ``_normalise_px``, ``_keyframe_stride``).
 
     Args:
         config: options.
         keyframe_stride: overrides ``track_keyframe_stride`` (re-seeded tracks use their own).
+        occluders: (T, H, W) bool human masks, or None; with ``occluder_aware`` a track ends where it
+            comes within ``occluder_margin_px`` of them (:class:`OccluderAwareTracker`).
     """
-    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker, OccluderAwareTracker
 
-    return LucasKanadeTracker(
+    tracker = LucasKanadeTracker(
         win_size=config.track_window_px,
         normalise_sigma_px=config.track_normalise_px if config.track_normalise_px > 0 else None,
         keyframe_stride=config.track_keyframe_stride if keyframe_stride is None else keyframe_stride,
     )
+    if occluders is None or not config.occluder_aware:
+        return tracker
+    return OccluderAwareTracker(tracker, occluders, config.occluder_margin_px)
 
 
 def track_object(
@@ -278,10 +295,10 @@ def track_object(
     """Track points on the frame-0 object mask to the last frame and bind each to a visible Gaussian.
 
     Args:
-        sample: the sample (video, object masks, camera).
+        sample: the sample (video, object masks, camera; the human masks, if any, end tracks near them).
         cloud: the canonical Gaussians.
         point_visible: (P,) bool canonical points visible at frame 0 (e.g. ``render_canonical``).
-        config: options (``n_track_points``, ``match_px``).
+        config: options (``n_track_points``, ``match_px``, ``occluder_aware``, ``occluder_margin_px``).
 
     Returns:
         The tracks (NaN where lost) and their Gaussians.
@@ -294,7 +311,8 @@ def track_object(
     if len(points) == 0:
         empty = np.zeros((len(video), 0, 2))
         return TrackBinding(empty, np.zeros(0, dtype=np.int64), 0, 0)
-    tracks, visible = loss_tracker(config).track(video, points, 0, len(video) - 1)
+    tracker = loss_tracker(config, occluders=sample.masks.human)
+    tracks, visible = tracker.track(video, points, 0, len(video) - 1)
     tracks = np.where(visible[..., None], tracks, np.nan)
     uv, _ = project_points(cloud.means, sample.camera.K, sample.camera.world2cam)
     candidates = np.flatnonzero(np.asarray(point_visible, dtype=bool)[cloud.point_index])
@@ -339,9 +357,9 @@ def run_stage1_logged(
     if config.track_refresh and config.use_Ltr and binding.n_tracked:
         refresher = TrackRefresher(
             sample.video, sample.masks.object, sample.camera.K, sample.camera.world2cam, cloud,
-            np.asarray(part_of_gaussian, dtype=np.int64), loss_tracker(config, config.track_refresh_stride),
-            binding.tracks,
-            binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
+            np.asarray(part_of_gaussian, dtype=np.int64),
+            loss_tracker(config, config.track_refresh_stride, sample.masks.human),
+            binding.tracks, binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
             fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
         )  # fmt: skip
     results = run_stage1_parts(
@@ -506,13 +524,18 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         ``n_binding_pairs``, ``pos_prompts`` / ``neg_prompts``, ``t_src`` / ``t_tgt``, track counts.
         A sample where no point moves gives identity transforms (K = 1) and a log line.
     """
-    from arthoi_bench.methods.arthoi.flow_segmentation import segment_parts
+    from arthoi_bench.methods.arthoi.flow_segmentation import FlowSegmentationConfig, segment_parts
 
     start = time.perf_counter()
     timings: dict[str, float] = {}
 
     tic = time.perf_counter()
-    segmentation = segment_parts(sample)
+    segmentation = segment_parts(
+        sample,
+        config=FlowSegmentationConfig(
+            occluder_aware=config.occluder_aware, occluder_margin_px=config.occluder_margin_px
+        ),
+    )
     timings["segmentation"] = time.perf_counter() - tic
     render = segmentation.diagnostics["render"]
 

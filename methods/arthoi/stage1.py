@@ -47,6 +47,12 @@ Losses (all differentiable in ξ):
 
 Beyond the paper (tested on a scene with a known answer):
 
+- **Occluders** (``occluder_aware``, on by default; samples with a human mask): the silhouette term of
+  ``L_r^o`` skips the pixels the human covers (grown by one pixel for its blended edge). There the object
+  mask is 0 whether or not the part is behind, so the plain term pushes the part out from under the
+  hand and arm. The photometric term needs nothing: it only reads pixels inside the object mask, which
+  excludes the human. The L_tr tracks drop out where they come near the human
+  (:class:`~arthoi_bench.methods.common.point_tracking.OccluderAwareTracker`, in ``method.py``).
 - **Colour gain** (``colour_gain``, on by default): the dynamic Gaussians' colours are multiplied by a
   per-frame RGB gain optimised with the pose (warm-started from t−1). The appearance is fitted to frame 0
   only, and a part that turns changes its shading (synth-artic and real videos are lit). Without a gain
@@ -145,6 +151,10 @@ class Stage1Config:
         metadata={"help": "render only the moving part's box (losses still per object-box pixel)"},
     )
     backend: str = field(default="auto", metadata={"help": "rasterizer backend: auto, torch, numba, gsplat"})
+    occluder_aware: bool = field(
+        default=True,
+        metadata={"help": "the silhouette term ignores pixels under the human's mask (grown by 1 px)"},
+    )
     use_La: bool = field(default=True, metadata={"help": "use the binding-pair loss L_a"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Ltr: bool = field(default=True, metadata={"help": "use the tracking loss L_tr"})
@@ -313,7 +323,8 @@ def _render_grid(
     uv_hint: np.ndarray,
     config: Stage1Config,
     part_uv: np.ndarray | None = None,
-) -> tuple[Tensor, int, int, Tensor, Tensor, float]:
+    occluder_mask: np.ndarray | None = None,
+) -> tuple[Tensor, int, int, Tensor, Tensor, float, Tensor]:
     """Intrinsics, size and resampled targets of the (cropped, scaled) image that the losses use.
 
     The object's box is the target mask and ``uv_hint`` plus the margin. With ``part_uv`` (the moving
@@ -323,8 +334,9 @@ def _render_grid(
 
     Returns:
         K (3, 3) float64, width, height, target RGB (h, w, 3) float32 in [0, 1] already multiplied by the
-        mask, target mask (h, w) float32 in [0, 1], and ``n_pixels``: the object box's pixel count at the
-        render scale (h · w without ``part_uv``).
+        mask, target mask (h, w) float32 in [0, 1], ``n_pixels``: the object box's pixel count at the
+        render scale (h · w without ``part_uv``), and the *seen* weight (h, w) float32 in [0, 1]: 0 where
+        ``occluder_mask`` (H, W) bool covers the pixel (what is behind is unknown), 1 elsewhere.
     """
     K = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64).clone()
     frame = np.asarray(target_rgb)
@@ -332,6 +344,10 @@ def _render_grid(
     if frame.dtype == np.uint8:
         rgb = rgb / 255.0
     mask = torch.as_tensor(np.asarray(target_mask), dtype=torch.float32)
+    if occluder_mask is None:
+        seen = torch.ones_like(mask)
+    else:
+        seen = 1.0 - torch.as_tensor(np.asarray(occluder_mask, dtype=bool), dtype=torch.float32)
     width, height = int(camera.width), int(camera.height)
     n_pixels = float(width * height)
     if config.crop:
@@ -345,7 +361,7 @@ def _render_grid(
         # Cropping is a shift of the principal point; pixel centres stay at integers.
         K[0, 2] -= x0
         K[1, 2] -= y0
-        rgb, mask = rgb[y0:y1, x0:x1], mask[y0:y1, x0:x1]
+        rgb, mask, seen = rgb[y0:y1, x0:x1], mask[y0:y1, x0:x1], seen[y0:y1, x0:x1]
         width, height = x1 - x0, y1 - y0
     rgb = rgb * mask[..., None]
     if config.resolution_scale != 1.0:
@@ -358,15 +374,16 @@ def _render_grid(
         K[1, 1] *= sy
         K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
-        stacked = torch.cat([rgb, mask[..., None]], dim=-1).permute(2, 0, 1)[None]
+        stacked = torch.cat([rgb, mask[..., None], seen[..., None]], dim=-1).permute(2, 0, 1)[None]
         resized = torch.nn.functional.interpolate(stacked, size=(new_h, new_w), mode="area")[0].permute(
             1, 2, 0
         )
         rgb, mask = resized[..., :3].contiguous(), resized[..., 3].contiguous()
+        seen = resized[..., 4].contiguous()
         width, height = new_w, new_h
     if not config.crop or part_uv is None:
         n_pixels = float(width * height)
-    return K, width, height, rgb, mask, n_pixels
+    return K, width, height, rgb, mask, n_pixels, seen
 
 
 # ------------------------------------------------------------------------------------------ one frame
@@ -385,6 +402,7 @@ def optimise_frame(
     config: Stage1Config,
     track_weights: np.ndarray | None = None,
     gain: Tensor | None = None,
+    occluder_mask: np.ndarray | None = None,
 ) -> tuple[Tensor, list[float]]:
     """Optimise the dynamic part's pose ``T^d(t)`` for one frame.
 
@@ -405,6 +423,8 @@ def optimise_frame(
         gain: (3,) float64 RGB gain of the dynamic Gaussians' colours, the warm start of this frame; when
             ``config.colour_gain`` it is optimised with the pose and **updated in place** to the gain of
             the returned pose. None: no gain.
+        occluder_mask: (H, W) bool pixels covered by something in front of the object at t (the
+            human), or None. The silhouette term ignores them: the object may or may not be behind.
 
     Returns:
         ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
@@ -426,8 +446,8 @@ def optimise_frame(
     centroid = moved_start[dyn].mean(dim=0) if bool(dyn.any()) else moved_start.mean(dim=0)
     uv_hint = _project(moved_start, world2cam, k_full).numpy()
     part_uv = uv_hint[dyn.numpy()] if config.crop_to_part else None
-    K, width, height, rgb_target, mask_target, n_pixels = _render_grid(
-        camera, target_rgb, target_mask, uv_hint, config, part_uv
+    K, width, height, rgb_target, mask_target, n_pixels, seen = _render_grid(
+        camera, target_rgb, target_mask, uv_hint, config, part_uv, occluder_mask
     )
 
     # Tracks: keep the finite ones bound to at least one dynamic Gaussian.
@@ -493,11 +513,13 @@ def optimise_frame(
             backend=config.backend,
         )  # type: ignore[arg-type]
         # RGB only inside the observed mask (background and occluders say nothing about the object's
-        # colour); the silhouette term covers the object's extent. Both are means over the object's box
-        # (sums over the rendered crop divided by the box's pixel count, see _render_grid).
+        # colour); the silhouette term covers the object's extent where it is seen (not behind an
+        # occluder). Both are means over the object's box (sums over the rendered crop divided by the
+        # box's pixel count, see _render_grid).
         silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
         photometric = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).sum() / (3 * n_pixels)
-        loss = photometric + config.beta_silhouette * ((silhouette - mask_target) ** 2).sum() / n_pixels
+        silhouette_loss = (seen * (silhouette - mask_target) ** 2).sum() / n_pixels
+        loss = photometric + config.beta_silhouette * silhouette_loss
         if pairs_ok is not None:
             pairs, dyn_rest, static_rest, rest = pairs_ok
             moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
@@ -600,7 +622,7 @@ def run_stage1_parts(
     dynamic end is on it). With K = 1 this is :func:`run_stage1`.
 
     Args:
-        sample: reads ``video``, ``masks.object`` and ``camera``.
+        sample: reads ``video``, ``masks.object``, ``masks.human`` (None: no occluder) and ``camera``.
         cloud: canonical object Gaussians.
         part_of_gaussian: (N,) int, 0 for the static base, 1 … K for the moving parts.
         tracks: (T, M, 2) tracked pixel positions or None.
@@ -633,6 +655,12 @@ def run_stage1_parts(
         pairs_of = [pairs[part[pairs[:, 0]] == k] for k in range(1, n_parts + 1)]
         pairs_of = [p if len(p) else None for p in pairs_of]
     n_frames = int(sample.video.shape[0])
+    occluders = None
+    human = getattr(sample.masks, "human", None)  # test scenes may carry no human field
+    if config.occluder_aware and human is not None:
+        from arthoi_bench.methods.common.point_tracking import dilate_masks
+
+        occluders = dilate_masks(human, 1.0)  # the human's blended edge too
     poses = [[torch.eye(4, dtype=torch.float64)] for _ in range(n_parts)]
     curves = np.full((n_parts, n_frames, config.iterations), np.nan)
     per_frame = np.zeros((n_parts, n_frames))
@@ -654,6 +682,7 @@ def run_stage1_parts(
                 t, view, masks[k], sample.video[t], sample.masks.object[t],
                 None if tracks is None else tracks[t], track_gaussians, pairs_of[k], poses[k][-1],
                 poses[k][-2] if len(poses[k]) >= 2 else None, sample.camera, config, track_weights, gains[k],
+                None if occluders is None else occluders[t],
             )  # fmt: skip
             current[k] = pose
             curves[k, t, : len(history)] = history

@@ -1,11 +1,11 @@
 """Fresh L_tr tracks for a moving part whose tracks die out (beyond the paper).
 
 The tracks of ``L_tr`` start on the frame-0 object mask and are bound to the Gaussians under them at
-frame 0 (:func:`~arthoi_bench.methods.arthoi.method.track_object`). A part that turns far changes its look
-(foreshortening, shading) and the tracker loses its tracks: on the two-door cabinet of the default set
-one door's 192 tracks fell to 0 within 10 frames once it turned 2.8° per frame, and with nothing to
-follow, Stage I's estimate ran away. Tracking that chains frame-to-frame steps keeps them alive but
-drifts (median 6–13 px off at the end on both two-door cabinets).
+frame 0 (:func:`~arthoi_bench.methods.arthoi.method.track_object`). A part that turns far changes its
+look (foreshortening, shading) and the tracker loses its tracks: on the two-door cabinet of the default
+set one door's 192 tracks fell to 0 within 10 frames once it turned 2.8° per frame, and with nothing to
+follow, Stage I's estimate ran away. Tracking that chains frame-to-frame
+steps keeps them alive but drifts (median 6–13 px off at the end on both two-door cabinets).
 
 :class:`TrackRefresher` instead re-seeds: after Stage I has solved frame t, a part whose live tracks at
 frame t + 1 fall below ``fraction`` of what it had at its last seeding gets new points detected on it at
@@ -40,12 +40,12 @@ import numpy as np
 
 from arthoi_bench.geometry.camera import project_points
 from arthoi_bench.methods.arthoi.object_gaussians import posed_means
-from arthoi_bench.methods.common.point_tracking import PointTracker, sample_track_points
+from arthoi_bench.methods.common.point_tracking import PointTracker, erode_mask, sample_track_points
 
 if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
-__all__ = ["PartCoverage", "TrackRefresher", "part_coverage"]
+__all__ = ["PartCoverage", "TrackRefresher", "part_coverage", "part_interior", "seed_tracks"]
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ def part_coverage(
     from arthoi_bench.render.gaussians import rasterize, transform_gaussians
 
     def f32(array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(array), dtype=torch.float32)
+        return torch.as_tensor(np.array(array, dtype=np.float32))  # a copy: inputs may be read-only views
 
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     n_labels = int(part.max()) + 1 if len(part) else 1
@@ -124,6 +124,84 @@ def part_coverage(
         in_batch = np.isin(part, labels)
         gaussian_weight[in_batch] = grad.numpy()[in_batch, 0]  # every channel carries the same weight
     return PartCoverage(part_weight, gaussian_weight)
+
+
+def part_interior(part_weight: np.ndarray, object_mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Where a part shows, away from its outline: the pixels to put its tracks on.
+
+    A tracked point follows what its window shows. A point near the part's outline (against the static
+    base, the background or the human) has the other side in its window, and when that side is
+    textured and still the point stays with it: at frame 33 of the synth-hoi kitchen microwave all 7
+    surviving frame-0 tracks bound to the door had moved 0.2–0.5 px while the door's points moved
+    2.4–6.5 px, and the tracking loss was lowest 10° behind the truth. With ``radius_px`` > 0 tracks
+    start only where the part's whole disc of that radius shows the part; when the part is too small
+    for that, the largest radius that leaves some pixels is used. (Off by default: measured worse, see
+    :class:`TrackRefresher`'s ``interior_px``.)
+
+    Args:
+        part_weight: (H, W) the part's blending weight (:class:`PartCoverage`).
+        object_mask: (H, W) bool observed object mask (it excludes the human).
+        radius_px: the clearance from the outline, pixels.
+
+    Returns:
+        (H, W) bool: weight ≥ ½, in the object mask, and ``radius_px`` (or less, see above) inside.
+    """
+    region = (np.asarray(part_weight) >= 0.5) & np.asarray(object_mask, dtype=bool)
+    for radius in np.arange(np.floor(radius_px), 0, -1.0):
+        inner = erode_mask(region, float(radius))
+        if inner.any():
+            return inner
+    return region
+
+
+def seed_tracks(
+    video: np.ndarray,
+    t: int,
+    region: np.ndarray,
+    uv: np.ndarray,
+    candidates: np.ndarray,
+    tracker: PointTracker,
+    n_points: int,
+    match_px: float,
+    min_distance_px: float = 2.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """New tracks: points detected in ``region`` at frame t, bound to Gaussians, tracked to the last frame.
+
+    Args:
+        video: (T, H, W, 3) uint8 frames.
+        t: the frame the points are detected in.
+        region: (H, W) bool where to detect them (e.g. :func:`part_interior`).
+        uv: (N, 2) every Gaussian's projection at frame t, pixels.
+        candidates: indices of the Gaussians a point may bind to (the nearest within ``match_px``).
+        tracker: tracks them from t on; points it does not see at t itself (e.g. next to the human,
+            :class:`~arthoi_bench.methods.common.point_tracking.OccluderAwareTracker`) are dropped.
+        n_points: at most this many points.
+        match_px: binding distance, pixels.
+        min_distance_px: smallest distance between detected points, pixels.
+
+    Returns:
+        ``tracks`` (T, M, 2), NaN before t and where lost, and ``gaussians`` (M,) the Gaussian of each.
+    """
+    from arthoi_bench.methods.arthoi.flow_segmentation import map_tracks_to_gaussians
+
+    n_frames = len(video)
+    none = np.zeros((n_frames, 0, 2)), np.zeros(0, dtype=np.int64)
+    if len(candidates) == 0 or not np.asarray(region).any():
+        return none
+    points = sample_track_points(region, video[t], n_points, min_distance=min_distance_px)
+    if len(points) == 0:
+        return none
+    gaussians = map_tracks_to_gaussians(points, uv, np.asarray(candidates, dtype=np.int64), match_px)
+    keep = gaussians >= 0
+    points, gaussians = points[keep], gaussians[keep]
+    if len(points) == 0:
+        return none
+    tracked, seen = tracker.track(video, points, t, n_frames - 1)
+    start = seen[0]
+    tracked, seen, gaussians = tracked[:, start], seen[:, start], gaussians[start]
+    block = np.full((n_frames, len(gaussians), 2), np.nan)
+    block[t:] = np.where(seen[..., None], tracked, np.nan)
+    return block, gaussians
 
 
 @dataclass
@@ -152,6 +230,10 @@ class TrackRefresher:
             under 0.015; on a surface seen with up to about nine centres per pixel, more than 0.02.
         backend: rasterizer backend of :func:`part_coverage`.
         min_distance_px: smallest distance between detected points, pixels.
+        interior_px: new points keep this far inside the part's outline (:func:`part_interior`), pixels;
+            0 (default) seeds up to the outline. 4 px (half the L_tr window) on both the frame-0 and the
+            re-seeded tracks was measured worse on synth-artic (metaworld door 2.01° → 3.61° mean, proc
+            drawer 0.85° → 3.25°, six samples all worse) and did not cure the synth-hoi microwave.
         n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part.
     """
 
@@ -170,6 +252,7 @@ class TrackRefresher:
     min_gap: int = 5
     min_weight_px: float = 0.02
     min_distance_px: float = 2.0
+    interior_px: float = 0.0
     backend: str = "auto"
 
     def __post_init__(self) -> None:
@@ -223,7 +306,7 @@ class TrackRefresher:
         added = False
         for k in due:
             self._last_seed[k - 1] = t
-            region = (coverage.part_weight[k] >= 0.5) & np.asarray(self.object_masks[t], dtype=bool)
+            region = part_interior(coverage.part_weight[k], self.object_masks[t], self.interior_px)
             seen = coverage.gaussian_weight >= self.min_weight_px
             candidates = np.flatnonzero(seen & (self.part_of_gaussian == k))
             new = self._seed(t, region, uv, candidates)
@@ -236,21 +319,11 @@ class TrackRefresher:
 
     def _seed(self, t: int, region: np.ndarray, uv: np.ndarray, candidates: np.ndarray) -> int:
         """Detect points in ``region`` at frame t, bind them to ``candidates``, track them on; how many."""
-        from arthoi_bench.methods.arthoi.flow_segmentation import map_tracks_to_gaussians
-
-        if len(candidates) == 0 or not region.any():
-            return 0
-        points = sample_track_points(region, self.video[t], self.n_points, min_distance=self.min_distance_px)
-        if len(points) == 0:
-            return 0
-        gaussians = map_tracks_to_gaussians(points, uv, candidates, self.match_px)
-        keep = gaussians >= 0
-        if not keep.any():
-            return 0
-        points, gaussians = points[keep], gaussians[keep]
-        tracked, seen = self.tracker.track(self.video, points, t, len(self.video) - 1)
-        block = np.full((len(self.video), len(points), 2), np.nan)
-        block[t:] = np.where(seen[..., None], tracked, np.nan)
-        self.tracks = np.concatenate([self.tracks, block], axis=1)
-        self.track_gaussians = np.concatenate([self.track_gaussians, gaussians])
-        return len(points)
+        tracks, gaussians = seed_tracks(
+            self.video, t, region, uv, candidates, self.tracker, self.n_points, self.match_px,
+            self.min_distance_px,
+        )  # fmt: skip
+        if len(gaussians):
+            self.tracks = np.concatenate([self.tracks, tracks], axis=1)
+            self.track_gaussians = np.concatenate([self.track_gaussians, gaussians])
+        return len(gaussians)

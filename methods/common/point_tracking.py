@@ -11,6 +11,9 @@ Two implementations:
 - :class:`TracksFileTracker`: serves tracks precomputed by another tracker (e.g. CoTracker) from an
   ``.npz`` file (format in its docstring), written for example by :func:`save_tracks_file`.
 
+:class:`OccluderAwareTracker` wraps either: a point is lost from the first frame it comes near an
+occluder (the human's mask), since a tracker whose window covers a passing hand follows the hand.
+
 OpenCV is imported inside the functions that need it, so importing this module stays cheap.
 """
 
@@ -27,8 +30,11 @@ from arthoi_bench.fileio import atomic_save_npz, load_npz
 
 __all__ = [
     "LucasKanadeTracker",
+    "OccluderAwareTracker",
     "PointTracker",
     "TracksFileTracker",
+    "dilate_masks",
+    "erode_mask",
     "frame_range",
     "sample_track_points",
     "save_tracks_file",
@@ -263,6 +269,103 @@ class LucasKanadeTracker:
                 visible[i, alive[ok]] = True
             images.pop(i - self.keyframe_stride, None)  # keep only the frames later steps start from
         return tracks, visible
+
+
+def dilate_masks(masks: np.ndarray, radius_px: float) -> np.ndarray:
+    """Grow every (H, W) mask of a stack by a disc of ``radius_px`` pixels.
+
+    Args:
+        masks: (T, H, W) bool.
+        radius_px: disc radius, pixels (≤ 0: a bool copy).
+
+    Returns:
+        (T, H, W) bool.
+    """
+    import cv2
+
+    masks = np.asarray(masks, dtype=bool)
+    radius = int(np.ceil(radius_px))
+    if radius <= 0:
+        return masks.copy()
+    offsets = np.arange(-radius, radius + 1)
+    disc = (np.hypot(offsets[:, None], offsets[None, :]) <= radius_px).astype(np.uint8)
+    return np.stack([cv2.dilate(m.astype(np.uint8), disc).astype(bool) for m in masks])
+
+
+def erode_mask(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Pixels of a mask whose whole disc of ``radius_px`` lies in it (outside the image counts as out).
+
+    Args:
+        mask: (H, W) bool.
+        radius_px: disc radius, pixels (≤ 0: a bool copy).
+
+    Returns:
+        (H, W) bool.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    padded = np.pad(mask, int(np.ceil(max(radius_px, 0.0))) + 1, constant_values=False)
+    grown_outside = dilate_masks(~padded[None], radius_px)[0]
+    pad = (padded.shape[0] - mask.shape[0]) // 2
+    return ~grown_outside[pad : pad + mask.shape[0], pad : pad + mask.shape[1]]
+
+
+class OccluderAwareTracker:
+    """A :class:`PointTracker` whose points are lost from the first frame they come near an occluder.
+
+    Beyond the paper, for videos with a person in front of the object. The object's tracks start on
+    the observed object mask, but a hand or arm that passes over a point takes the tracker's window
+    with it: the point then follows the hand, and on the way back nothing tells where on the object it
+    was. So a point is visible only while it has stayed at least ``margin_px`` from every occluder pixel
+    (the occluder masks grown by ``margin_px``) in every answered frame since ``t_src``; from the first
+    frame it comes closer it is invisible for the rest of the call, like a point the tracker lost.
+    Callers re-seed (:class:`~arthoi_bench.methods.arthoi.track_refresh.TrackRefresher`) as for any loss.
+
+    Args:
+        tracker: the tracker wrapped.
+        occluders: (T, H, W) bool occluder masks of the whole video (e.g. ``sample.masks.human``).
+        margin_px: clearance a point keeps from the occluders, pixels; half the tracker's window is the
+            natural choice (the window must not overlap the occluder).
+    """
+
+    def __init__(self, tracker: PointTracker, occluders: np.ndarray, margin_px: float) -> None:
+        occluders = np.asarray(occluders, dtype=bool)
+        if occluders.ndim != 3:
+            raise ValidationError(f"OccluderAwareTracker: occluders must be (T, H, W), got {occluders.shape}")
+        self.tracker = tracker
+        self.margin_px = float(margin_px)
+        self.blocked = dilate_masks(occluders, self.margin_px)
+
+    def __getattr__(self, name: str) -> object:  # win_size, prepare, … of the wrapped tracker
+        if name == "tracker":
+            raise AttributeError(name)
+        return getattr(self.tracker, name)
+
+    def near_occluder(self, tracks: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(T', N) bool: each tracked position lies on the grown occluder mask of its frame.
+
+        Args:
+            tracks: (T', N, 2) pixel positions (u, v) in ``frames``; non-finite rows count as not near.
+            frames: (T',) frame index of each row.
+        """
+        tracks = np.asarray(tracks, dtype=np.float64)
+        height, width = self.blocked.shape[1:]
+        finite = np.isfinite(tracks).all(axis=-1)
+        pixel = np.rint(np.where(finite[..., None], tracks, 0.0)).astype(np.int64)
+        cols = np.clip(pixel[..., 0], 0, width - 1)
+        rows = np.clip(pixel[..., 1], 0, height - 1)
+        return finite & self.blocked[np.asarray(frames)[:, None], rows, cols]
+
+    def track(
+        self, video: np.ndarray, points: np.ndarray, t_src: int, t_tgt: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Track with the wrapped tracker, then drop each point from its first frame near an occluder."""
+        if len(self.blocked) != len(video):
+            raise ValidationError(
+                f"OccluderAwareTracker: {len(self.blocked)} occluder masks for a video of {len(video)} frames"
+            )
+        tracks, visible = self.tracker.track(video, points, t_src, t_tgt)
+        near = self.near_occluder(tracks, frame_range(int(t_src), int(t_tgt)))
+        return tracks, visible & ~np.logical_or.accumulate(near & visible, axis=0)
 
 
 def sample_track_points(
