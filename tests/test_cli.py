@@ -59,7 +59,7 @@ def test_metric_help_describes_the_metric(capsys):
     assert "did you mean 'rotation_error'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", ["run", "eval", "report", "ls", "synth"])
+@pytest.mark.parametrize("command", ["run", "eval", "report", "ls", "synth", "export"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as exc:
         main([command, "--help"])

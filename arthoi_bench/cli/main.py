@@ -1,4 +1,4 @@
-"""``arthoi-bench`` command line: run, eval, report, ls, synth.
+"""``arthoi-bench`` command line: run, eval, report, ls, metric, synth, export.
 
 Heavy modules are imported inside the commands so that ``--help`` and ``ls`` stay fast.
 User errors print one line and exit with code 2.
@@ -12,12 +12,16 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from arthoi_bench import registry
 from arthoi_bench.api.errors import ArthoiError, UserError
 from arthoi_bench.api.method import suggest
 from arthoi_bench.paths import resolve_data_root
 from arthoi_bench.units import to_display
+
+if TYPE_CHECKING:
+    from arthoi_bench.store import RunDir
 
 PROG = "arthoi-bench"
 
@@ -146,6 +150,32 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default=None, help="data root to write into (default: $ARTHOI_DATA or the user cache)"
     )
     synth.add_argument("--force", action="store_true", help="regenerate even when a valid cached set exists")
+
+    export = sub.add_parser(
+        "export",
+        parents=[common],
+        help="write videos, motion arrays and meshes of a run folder's results",
+        description="For each chosen sample with a stored result, write <out>/<sample>/: interaction.mp4 "
+        "(input video | render of the reconstruction), motion.npz (human and posed object per frame, "
+        "world z-up metres) and frame_XXXXX.glb/.ply meshes of the chosen frames.",
+    )
+    export.add_argument("run_dir", help="a run folder (runs/<dataset>/<method>/<ablation>/<run-id>)")
+    export.add_argument(
+        "--samples",
+        "-n",
+        default=None,
+        help="a number N (the first N stored results) or comma-separated sample ids; default: all stored",
+    )
+    export.add_argument(
+        "--frames",
+        default=None,
+        help="comma-separated frame indices of the mesh files, negative from the end (default: 0,middle,-1); "
+        "write --frames=-1,0 when the list starts with a minus",
+    )
+    export.add_argument("--out", default=None, help="output folder (default: <RUN_DIR>/exports)")
+    export.add_argument(
+        "--data-root", default=None, help="data root (default: $ARTHOI_DATA, else the one the run used)"
+    )
     return parser
 
 
@@ -253,23 +283,29 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_eval(args: argparse.Namespace) -> int:
-    """``arthoi-bench eval``."""
-    from arthoi_bench.runner import evaluate_run
-    from arthoi_bench.store import RunDir
-
-    run = RunDir(Path(args.run_dir))
+def _open_run_dataset(run: RunDir, data_root: str | None, show_progress: bool) -> Any:
+    """The dataset a run folder was made on (``data_root``, else the run's own), checked by fingerprint."""
     config = run.read_config()
     identity = config["identity"]
-    data_root = resolve_data_root(args.data_root, fallback=config["data_root"])
+    root = resolve_data_root(data_root, fallback=config.get("data_root"))
     dataset = _open_dataset(
-        identity["dataset"]["name"], data_root, identity["dataset"].get("seed"), False, not args.quiet
+        identity["dataset"]["name"], root, identity["dataset"].get("seed"), False, show_progress
     )
     if dataset.fingerprint() != identity["dataset"]:
         raise UserError(
             f"{run.path}: the dataset at {dataset.root} differs from the one this run used "
             f"({dataset.fingerprint()} vs {identity['dataset']})"
         )
+    return dataset
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """``arthoi-bench eval``."""
+    from arthoi_bench.runner import evaluate_run
+    from arthoi_bench.store import RunDir
+
+    run = RunDir(Path(args.run_dir))
+    dataset = _open_run_dataset(run, args.data_root, not args.quiet)
     with run.lock():
         scores = evaluate_run(run, dataset, _metric_specs(args.metrics), show_progress=not args.quiet)
     print(f"scored {scores['run']['n_samples']} samples -> {run.scores_path}")
@@ -361,6 +397,37 @@ def cmd_metric(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """``arthoi-bench export``."""
+    from arthoi_bench.render.export import export_sample, parse_frame_list, resolve_frames
+    from arthoi_bench.store import RunDir, check_name
+
+    run = RunDir(Path(args.run_dir))
+    frames = None if args.frames is None else parse_frame_list(args.frames)
+    dataset = _open_run_dataset(run, args.data_root, not args.quiet)
+    all_ids = dataset.ids()
+    stored = [s for s in all_ids if run.has_result(s)]
+    if args.samples is None or args.samples.isdigit():
+        if not stored:
+            raise UserError(f"{run.path}: no stored results to export")
+        sample_ids = _select_samples(stored, args.samples)
+    else:
+        sample_ids = _select_samples(all_ids, args.samples)
+        missing = [s for s in sample_ids if not run.has_result(s)]
+        if missing:
+            raise UserError(f"{run.path}: no stored result for sample '{missing[0]}'")
+    out = Path(args.out) if args.out else run.path / "exports"
+    for sample_id in sample_ids:  # check every sample's frames first, so a bad --frames writes nothing
+        resolve_frames(frames, run.load_result(sample_id).n_frames, f"sample '{sample_id}'")
+    for sample_id in sample_ids:
+        sample = dataset.get(sample_id)
+        result = run.load_result(sample_id, n_points=len(sample.canonical_object.points))
+        folder = out / check_name("sample id", sample_id)
+        written = export_sample(result, sample, folder, frames=frames, show_progress=not args.quiet)
+        print(f"{sample_id}: {', '.join(written)} -> {folder}")
+    return 0
+
+
 COMMANDS = {
     "run": cmd_run,
     "eval": cmd_eval,
@@ -368,6 +435,7 @@ COMMANDS = {
     "ls": cmd_ls,
     "metric": cmd_metric,
     "synth": cmd_synth,
+    "export": cmd_export,
 }
 
 
