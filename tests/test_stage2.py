@@ -29,15 +29,32 @@ def test_contact_frames_follow_the_motion_and_are_pooled() -> None:
     transforms = np.stack(
         [revolute_transform(np.array([0, 0, 1.0]), np.zeros(3), np.radians(a)) for a in angles]
     )
-    raw = contact_frames(transforms, window=1)
+    raw = contact_frames(transforms, window=1, half_span=0)
     moving = np.abs(np.diff(angles, prepend=angles[0])) > 0
     np.testing.assert_array_equal(raw[1:], moving[1:])
-    pooled = contact_frames(transforms[None], window=3)
+    pooled = contact_frames(transforms[None], window=3, half_span=0)
     assert pooled[14] and not raw[14]  # the pause inside the push stays a contact frame
     assert pooled[9] and not pooled[7] and not pooled[-1]
     slide = np.tile(np.eye(4), (5, 1, 1))
     slide[:, 0, 3] = [0.0, 0.0, 0.001, 0.01, 0.01]  # 1 mm then 9 mm: only the second counts
-    np.testing.assert_array_equal(contact_frames(slide, window=1), [False, False, False, True, False])
+    np.testing.assert_array_equal(
+        contact_frames(slide, window=1, half_span=0), [False, False, False, True, False]
+    )
+
+
+def test_contact_frames_ignore_jitter_at_rest_but_not_slow_motion() -> None:
+    """±0.3° of jitter per frame at rest is not motion; a steady 0.5° per frame is (centred difference)."""
+    jitter = 0.15 * (-1.0) ** np.arange(20)  # the estimate alternates around the rest pose: 0.3° steps
+    opening = np.arange(1, 21) * 0.5
+    angles = np.concatenate([jitter, opening, 10.0 + jitter])
+    transforms = np.stack(
+        [revolute_transform(np.array([0, 0, 1.0]), np.zeros(3), np.radians(a)) for a in angles]
+    )
+    frame_to_frame = contact_frames(transforms, window=1, half_span=0)
+    centred = contact_frames(transforms, window=1)  # half_span = 2
+    assert frame_to_frame[1:20].all() and frame_to_frame[41:].all()  # every jitter step counted
+    assert not centred[:17].any() and not centred[44:].any()
+    assert centred[22:39].all()  # the opening (frames 20–39), away from its ends
 
 
 def test_contact_region_is_the_human_over_the_model_where_the_object_is_hidden() -> None:

@@ -57,19 +57,28 @@ def contact_frames(
     min_rotation_deg: float = 0.2,
     min_translation_m: float = 0.002,
     window: int = 5,
+    half_span: int = 2,
 ) -> np.ndarray:
     """Frames where the object articulates, from the change of each moving part's pose.
 
     Frame t is active when some part turned more than ``min_rotation_deg`` or moved more than
-    ``min_translation_m`` between t − 1 and t (frame 0 compares with frame 1). The active set is then
-    max-pooled over ``window`` frames (centred) so that a frame of jitter-free pause inside a push is kept
-    and contact starts a little before the part moves.
+    ``min_translation_m`` per frame, measured as the change from frame t − h to t + h divided by 2h
+    (h = ``half_span``, clipped at the ends of the video). The active set is then max-pooled over
+    ``window`` frames (centred) so that a frame of jitter-free pause inside a push is kept and contact
+    starts a little before the part moves.
+
+    A centred difference rather than the change from t − 1 to t (``half_span`` = 0 gives that): a
+    reconstruction jitters while the part is still, and jitter does not add up over frames while
+    motion does. With frame-to-frame changes 77 of the 82 frames of the synth-hoi door were "moving"
+    (Stage I jitters by a median 0.12° per frame at rest; 38 true contact frames); with h = 2, 43 (32 of
+    them true contact frames; on the true transforms all 27 it finds are).
 
     Args:
         part_transforms: (K, T, 4, 4) canonical → world transforms of the moving parts (or (T, 4, 4)).
-        min_rotation_deg: rotation between consecutive frames that counts as motion, degrees.
-        min_translation_m: translation between consecutive frames that counts as motion, metres.
+        min_rotation_deg: rotation per frame that counts as motion, degrees.
+        min_translation_m: translation per frame that counts as motion, metres.
         window: max-pooling width, frames (odd; 1 = none).
+        half_span: h of the centred difference, frames (0: from t − 1 to t).
 
     Returns:
         (T,) bool.
@@ -84,10 +93,17 @@ def contact_frames(
     n_frames = transforms.shape[1]
     if n_frames < 2:
         return np.zeros(n_frames, dtype=bool)
-    turn = geodesic_angle(transforms[:, 1:, :3, :3], transforms[:, :-1, :3, :3])  # (K, T − 1) radians
-    shift = np.linalg.norm(transforms[:, 1:, :3, 3] - transforms[:, :-1, :3, 3], axis=-1)
-    step = ((turn > np.radians(min_rotation_deg)) | (shift > min_translation_m)).any(axis=0)
-    moving = np.concatenate([step[:1], step])
+    frames = np.arange(n_frames)
+    if half_span > 0:
+        before = np.clip(frames - half_span, 0, n_frames - 1)
+        after = np.clip(frames + half_span, 0, n_frames - 1)
+    else:  # frame 0 compares with frame 1
+        before, after = np.maximum(frames - 1, 0), np.maximum(frames, 1)
+    span = np.maximum(after - before, 1)
+    start, end = transforms[:, before], transforms[:, after]  # (K, T, 4, 4)
+    turn = geodesic_angle(end[..., :3, :3], start[..., :3, :3]) / span  # (K, T) radians per frame
+    shift = np.linalg.norm(end[..., :3, 3] - start[..., :3, 3], axis=-1) / span  # metres per frame
+    moving = ((turn > np.radians(min_rotation_deg)) | (shift > min_translation_m)).any(axis=0)
     if window > 1:
         moving = maximum_filter1d(moving.astype(np.uint8), size=window, mode="nearest").astype(bool)
     return moving
