@@ -10,6 +10,7 @@ from arthoi_bench.geometry.rotations import revolute_transform
 from arthoi_bench.methods.arthoi.stage2 import (
     assign_contact_joints,
     collision_loss,
+    collision_loss_dense,
     contact_frames,
     contact_intervals,
     contact_region,
@@ -138,6 +139,24 @@ def test_losses_have_known_values_and_gradients() -> None:
     assert loss.item() == pytest.approx(0.006)
     loss.backward()
     np.testing.assert_allclose(hand.grad[0, 0].numpy(), [1.0, 0.0, 0.0])  # pushed away from the point
+
+
+def test_sparse_collision_loss_equals_the_dense_one() -> None:
+    """Pairs found by the k-d tree: the same loss and gradient as all pairs by cdist."""
+    rng = np.random.default_rng(1)
+    hands = torch.tensor(rng.uniform(0, 0.1, (4, 300, 3)), dtype=torch.float64, requires_grad=True)
+    points = torch.tensor(rng.uniform(0, 0.1, (4, 500, 3)), dtype=torch.float64)
+    sparse = collision_loss(hands, points, delta_m=0.008)
+    (grad_sparse,) = torch.autograd.grad(sparse, hands)
+    dense = collision_loss_dense(hands, points, delta_m=0.008)
+    (grad_dense,) = torch.autograd.grad(dense, hands)
+    assert dense.item() > 1.0  # many close pairs: a real comparison
+    assert sparse.item() == pytest.approx(dense.item(), rel=1e-12)
+    np.testing.assert_allclose(grad_sparse.numpy(), grad_dense.numpy(), atol=1e-9)
+    shared = points[0]  # (Q, 3) points, the same in every frame
+    assert collision_loss(hands, shared).item() == pytest.approx(collision_loss_dense(hands, shared).item())
+    far = collision_loss(hands, points + 1.0)
+    assert far.item() == 0.0 and far.requires_grad  # no pair: zero, still part of the graph
 
 
 # ------------------------------------------------------------------------------------------ optimisation

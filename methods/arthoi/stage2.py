@@ -38,6 +38,7 @@ __all__ = [
     "Stage2Problem",
     "assign_contact_joints",
     "collision_loss",
+    "collision_loss_dense",
     "contact_frames",
     "contact_intervals",
     "contact_region",
@@ -306,11 +307,40 @@ def smoothness_loss(joints: Tensor) -> Tensor:
 def collision_loss(hand_vertices: Tensor, object_points: Tensor, delta_m: float = 0.01) -> Tensor:
     """L_c = Σ_t Σ_v Σ_q max(0, δ − ‖v(t) − q(t)‖), metres (the paper's hinge).
 
+    Only pairs closer than δ contribute (value and gradient), so they are found first on detached copies
+    with a k-d tree per frame, and only their distances are differentiated: the same loss and gradient
+    as the dense all-pairs form (:func:`collision_loss_dense`, the test's reference), without its
+    T × V × Q distance matrix (16 frames × about 1500 hand vertices × up to 4000 object points per
+    Stage II step: 60 % of Stage II's time on the synth-hoi door).
+
     Args:
         hand_vertices: (T, V, 3) hand vertices.
         object_points: (T, Q, 3) or (Q, 3) object surface points (dynamic Gaussians or mesh samples).
         delta_m: the distance δ below which a pair is penalised, metres.
     """
+    import torch
+    from scipy.spatial import cKDTree
+
+    if object_points.ndim == 2:
+        object_points = object_points[None].expand(hand_vertices.shape[0], -1, -1)
+    hands = hand_vertices.detach().cpu().numpy()
+    points = object_points.detach().cpu().numpy()
+    frames, vertices, targets = [], [], []
+    for t in range(hands.shape[0]):
+        near = cKDTree(hands[t]).sparse_distance_matrix(cKDTree(points[t]), delta_m, output_type="ndarray")
+        if len(near):
+            frames.append(np.full(len(near), t, dtype=np.int64))
+            vertices.append(near["i"].astype(np.int64))
+            targets.append(near["j"].astype(np.int64))
+    if not frames:
+        return hand_vertices.sum() * 0.0
+    t_idx, v_idx, q_idx = (torch.as_tensor(np.concatenate(a)) for a in (frames, vertices, targets))
+    distance = (hand_vertices[t_idx, v_idx] - object_points[t_idx, q_idx]).norm(dim=-1)
+    return torch.clamp(delta_m - distance, min=0.0).sum()
+
+
+def collision_loss_dense(hand_vertices: Tensor, object_points: Tensor, delta_m: float = 0.01) -> Tensor:
+    """:func:`collision_loss` over all pairs (``torch.cdist``): the reference it is tested against."""
     import torch
 
     if object_points.ndim == 2:
