@@ -88,7 +88,7 @@ class SynthHOIConfig:
     """The error model of the pose prior."""
 
 
-def _idle_body(
+def idle_body(
     body, skeleton, phenotype: np.ndarray, scenario: ScenarioConfig
 ) -> tuple[float, float, np.ndarray]:
     """Pelvis height that puts the idle soles on the floor, the shoulder height, idle vertices (V, 3).
@@ -279,7 +279,7 @@ def draw_setup(index: int, asset_name: str, seed: int, config: SynthHOIConfig) -
     body = AnnyBody()
     phenotype = draw_phenotype(rng)
     skeleton = AnnySkeleton(body, phenotype)
-    pelvis_height, shoulder_height, idle_vertices = _idle_body(body, skeleton, phenotype, config.scenario)
+    pelvis_height, shoulder_height, idle_vertices = idle_body(body, skeleton, phenotype, config.scenario)
     obj = load_hoi_object(asset_name, np.random.default_rng([seed, index, 1]), shoulder_height)
     n_frames = int(rng.integers(config.min_frames, config.max_frames + 1))
     return SampleSetup(body, skeleton, phenotype, pelvis_height, idle_vertices, obj, n_frames, rng)
