@@ -17,11 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import multiprocessing
 import os
-import shutil
-import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,8 +25,7 @@ from typing import Any
 import numpy as np
 
 from arthoi_bench.datasets.synth_artic.assets import list_assets
-from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, manifest_digest, write_sample
-from arthoi_bench.fileio import atomic_write_json
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, write_sample
 
 #: Bump whenever generation changes what a seed produces: a cached set of another version is regenerated.
 #: "2": cameras on the hinge side (docs/datasets.md); some "1" sets on disk predate that rule.
@@ -426,45 +421,28 @@ def generate_set(
     Returns:
         The set folder.
     """
-    from arthoi_bench.runner import progress_bar
+    from arthoi_bench.datasets.synth_artic.storage import write_set
 
     folder = set_folder(root, name, seed)
     if is_complete(folder, config) and not force:
         return folder
-    partial = folder.with_name(folder.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
-    start = time.perf_counter()
     workers = max(1, min(workers or os.cpu_count() or 1, len(config.assets)))
-    render_threads = 1 if workers > 1 else None  # one worker: let the renderer use the cores
-    jobs = [(i, asset, seed, config, partial, render_threads) for i, asset in enumerate(config.assets)]
-    description = f"synth {name} seed {seed}"
-    if workers == 1:
-        entries = [_write_one(job) for job in progress_bar(jobs, description, len(jobs), show_progress)]
-    else:
+
+    def make_jobs(partial: Path, render_threads: int | None) -> list[tuple]:
         # One process per core; each renders and writes whole samples (the renderer's Python-side
         # shading is single-threaded, so processes scale where threads do not).
-        with ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
-        ) as pool:
-            entries = list(progress_bar(pool.map(_write_one, jobs), description, len(jobs), show_progress))
-    manifest = {
-        "dataset": name,
-        "format_version": FORMAT_VERSION,
-        "generator_version": GENERATOR_VERSION,
-        "seed": seed,
-        "config": dataclasses.asdict(config),
-        "samples": entries,
-        "generation_seconds": round(time.perf_counter() - start, 1),
-    }
-    manifest["digest"] = manifest_digest(manifest)
-    atomic_write_json(partial / "manifest.json", manifest)
-    if folder.exists():
-        old = folder.with_name(folder.name + ".old")
-        shutil.rmtree(old, ignore_errors=True)
-        folder.rename(old)
-        partial.rename(folder)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        partial.rename(folder)
-    return folder
+        return [(i, asset, seed, config, partial, render_threads) for i, asset in enumerate(config.assets)]
+
+    def manifest(entries: list[dict[str, Any]], seconds: float) -> dict[str, Any]:
+        return {
+            "dataset": name,
+            "format_version": FORMAT_VERSION,
+            "generator_version": GENERATOR_VERSION,
+            "seed": seed,
+            "config": dataclasses.asdict(config),
+            "samples": entries,
+            "generation_seconds": seconds,
+        }
+
+    description = f"synth {name} seed {seed}"
+    return write_set(folder, make_jobs, _write_one, workers, manifest, description, show_progress)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -330,3 +330,64 @@ def manifest_digest(manifest: dict[str, Any]) -> str:
         for k in ("dataset", "format_version", "generator_version", "seed", "config", "samples")
     }
     return hashlib.sha256(json.dumps(core, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def write_set(
+    folder: Path,
+    make_jobs: Callable[[Path, int | None], list[Any]],
+    write_one: Callable[[Any], Any],
+    workers: int,
+    manifest: Callable[[list[Any], float], dict[str, Any]],
+    description: str,
+    show_progress: bool = True,
+) -> Path:
+    """Write a generated set into ``folder`` all at once: samples in parallel, manifest last, then a rename.
+
+    The samples go into a sibling ``<folder>.partial``; when every sample and the manifest (with its
+    ``digest``, :func:`manifest_digest`) are written, it replaces ``folder`` (an old set is moved aside
+    first and removed after), so an interrupted generation never leaves a half set that looks valid.
+
+    Args:
+        folder: the set folder, ``<root>/<dataset>/seed-<seed>``.
+        make_jobs: ``make_jobs(partial, render_threads)`` → the jobs, one per sample, written into
+            ``partial``; ``render_threads`` is 1 with several workers (processes scale where the
+            renderer's threads do not), None with one (let the renderer use the cores).
+        write_one: writes one job's sample and returns what the manifest needs (picklable).
+        workers: processes (1: in this process).
+        manifest: ``manifest(results, seconds)`` → the manifest without its digest.
+        description: progress-bar text.
+        show_progress: progress bar on stderr.
+
+    Returns:
+        ``folder``.
+    """
+    import multiprocessing
+    import shutil
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from arthoi_bench.runner import progress_bar
+
+    partial = folder.with_name(folder.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    start = time.perf_counter()
+    jobs = make_jobs(partial, 1 if workers > 1 else None)
+    if workers == 1:
+        results = [write_one(job) for job in progress_bar(jobs, description, len(jobs), show_progress)]
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            results = list(progress_bar(pool.map(write_one, jobs), description, len(jobs), show_progress))
+    document = manifest(results, round(time.perf_counter() - start, 1))
+    document["digest"] = manifest_digest(document)
+    atomic_write_json(partial / "manifest.json", document)
+    if folder.exists():
+        old = folder.with_name(folder.name + ".old")
+        shutil.rmtree(old, ignore_errors=True)
+        folder.rename(old)
+        partial.rename(folder)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        partial.rename(folder)
+    return folder

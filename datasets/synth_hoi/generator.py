@@ -20,11 +20,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import multiprocessing
 import os
-import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -528,46 +525,27 @@ def generate_set(
     Returns:
         The set folder.
     """
-    from arthoi_bench.datasets.synth_artic.storage import manifest_digest
-    from arthoi_bench.fileio import atomic_write_json
-    from arthoi_bench.runner import progress_bar
+    from arthoi_bench.datasets.synth_artic.storage import write_set
 
     folder = set_folder(root, seed, name)
     if is_complete(folder, config) and not force:
         return folder
-    partial = folder.with_name(folder.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
-    start = time.perf_counter()
     workers = max(1, min(workers or min(2, os.cpu_count() or 1), len(config.assets)))
-    render_threads = 1 if workers > 1 else None  # one worker: let the renderer use the cores
-    jobs = [(i, asset, seed, config, partial, render_threads) for i, asset in enumerate(config.assets)]
+
+    def make_jobs(partial: Path, render_threads: int | None) -> list[tuple]:
+        return [(i, asset, seed, config, partial, render_threads) for i, asset in enumerate(config.assets)]
+
+    def manifest(results: list[dict[str, Any]], seconds: float) -> dict[str, Any]:
+        return {
+            "dataset": name,
+            "format_version": FORMAT_VERSION,
+            "generator_version": GENERATOR_VERSION,
+            "seed": seed,
+            "config": dataclasses.asdict(config),
+            "samples": [r["entry"] for r in results],
+            "generation_seconds": seconds,
+            "sample_seconds": {r["entry"]["id"]: r["seconds"] for r in results},
+        }
+
     description = f"synth {name} seed {seed}"
-    if workers == 1:
-        results = [_write_one(job) for job in progress_bar(jobs, description, len(jobs), show_progress)]
-    else:
-        with ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
-        ) as pool:
-            results = list(progress_bar(pool.map(_write_one, jobs), description, len(jobs), show_progress))
-    manifest = {
-        "dataset": name,
-        "format_version": FORMAT_VERSION,
-        "generator_version": GENERATOR_VERSION,
-        "seed": seed,
-        "config": dataclasses.asdict(config),
-        "samples": [r["entry"] for r in results],
-        "generation_seconds": round(time.perf_counter() - start, 1),
-        "sample_seconds": {r["entry"]["id"]: r["seconds"] for r in results},
-    }
-    manifest["digest"] = manifest_digest(manifest)
-    atomic_write_json(partial / "manifest.json", manifest)
-    if folder.exists():
-        old = folder.with_name(folder.name + ".old")
-        shutil.rmtree(old, ignore_errors=True)
-        folder.rename(old)
-        partial.rename(folder)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        partial.rename(folder)
-    return folder
+    return write_set(folder, make_jobs, _write_one, workers, manifest, description, show_progress)
