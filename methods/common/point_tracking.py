@@ -323,8 +323,9 @@ class OccluderAwareTracker:
     Args:
         tracker: the tracker wrapped.
         occluders: (T, H, W) bool occluder masks of the whole video (e.g. ``sample.masks.human``).
-        margin_px: clearance a point keeps from the occluders, pixels; half the tracker's window is the
-            natural choice (the window must not overlap the occluder).
+        margin_px: clearance a point keeps from the occluders, pixels. Half the tracker's window would
+            keep the window clear of them, but ends too many tracks on a small object a person stands
+            in front of; the method's default is 3 px (``FlowSegmentationConfig.occluder_margin_px``).
     """
 
     def __init__(self, tracker: PointTracker, occluders: np.ndarray, margin_px: float) -> None:
