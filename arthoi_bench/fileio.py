@@ -15,6 +15,19 @@ import numpy as np
 from arthoi_bench.api.errors import ValidationError
 
 
+def publish_file(tmp: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Rename a finished temporary file over ``path``, with the permissions a plain ``open`` would give.
+
+    ``tempfile.mkstemp`` creates files readable by their owner only (0600); results, tables and
+    meshes are meant to be shared, so the file gets ``0666`` minus the process's umask (0644 usually)
+    before the rename.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one, never a part."""
     path = Path(path)
@@ -25,7 +38,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        publish_file(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -33,7 +33,7 @@ import numpy as np
 from arthoi_bench.api.errors import UserError, ValidationError
 from arthoi_bench.api.result import HOIResult
 from arthoi_bench.api.sample import Sample
-from arthoi_bench.fileio import atomic_save_npz, atomic_write_bytes
+from arthoi_bench.fileio import atomic_save_npz, atomic_write_bytes, publish_file
 
 __all__ = [
     "FRAME_DESCRIPTION",
@@ -222,7 +222,7 @@ def _write_atomic(path: Path, write: Callable[[Path], object]) -> None:
         write(Path(tmp))
         with open(tmp, "rb") as handle:
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        publish_file(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
