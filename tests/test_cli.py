@@ -1,3 +1,4 @@
+import dataclasses
 import subprocess
 import sys
 
@@ -65,3 +66,36 @@ def test_every_command_has_help(command, capsys):
         main([command, "--help"])
     assert exc.value.code == 0
     assert len(capsys.readouterr().out) > 100
+
+
+def test_run_regenerates_a_stale_synthetic_set_and_keeps_a_current_one(tmp_path, monkeypatch, capsys):
+    """A cached set of an older generator version is regenerated before a run; a current one is reused."""
+    import json
+
+    from arthoi_bench import registry
+    from arthoi_bench.cli.main import _open_dataset
+    from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set
+
+    config = SynthConfig(
+        width=32, height=24, min_frames=4, max_frames=4, n_points=300, supersample=1, assets=("proc-cabinet",)
+    )
+    folder = generate_set(tmp_path, 0, config=config, show_progress=False, workers=1)
+    spec = registry.get_dataset("synth-artic")
+    calls = []
+
+    def fake_generate(root, seed, show_progress=True, force=False):  # noqa: ANN001, ANN202
+        calls.append((root, seed, force))
+        return folder
+
+    recording = dataclasses.replace(spec, generate=fake_generate)
+    monkeypatch.setattr(registry, "get_dataset", lambda name: recording)
+    assert _open_dataset("synth-artic", tmp_path, 0, generate=True, show_progress=False).ids()
+    assert calls == []  # a tiny set of the current versions: reused, whatever its config
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["generator_version"] = -1  # an older generator wrote it
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    _open_dataset("synth-artic", tmp_path, 0, generate=True, show_progress=False)
+    assert calls == [(tmp_path, 0, True)]
+    assert "another generator or format version" in capsys.readouterr().err
+    _open_dataset("synth-artic", tmp_path, 0, generate=False, show_progress=False)  # eval: no regeneration
+    assert len(calls) == 1

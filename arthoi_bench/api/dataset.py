@@ -38,6 +38,9 @@ class DatasetSpec:
         generate: for synthetic datasets, ``generate(root, seed, progress) -> Path`` writes a set;
             None for datasets that must be provided.
         default_seed: the seed of the default set of a synthetic dataset.
+        is_current: for synthetic datasets, ``is_current(root, seed) -> bool``: whether the set cached
+            there was written by the current generator and format versions (``run`` regenerates a
+            stale one instead of running on it); None: never stale.
     """
 
     name: str
@@ -46,6 +49,7 @@ class DatasetSpec:
     open: Callable[[Path, int], Dataset]
     generate: Callable[..., Path] | None = None
     default_seed: int = 0
+    is_current: Callable[[Path, int], bool] | None = None
 
     @property
     def synthetic(self) -> bool:

@@ -214,21 +214,31 @@ def _metric_specs(selection: str | None):
 
 
 def _open_dataset(name: str, data_root: Path, seed: int | None, generate: bool, show_progress: bool):
-    """Open a dataset; a synthetic one whose set is not on disk is generated first (when allowed)."""
+    """Open a dataset; with ``generate``, a synthetic set that is missing or stale is generated first.
+
+    Stale: written by another generator or format version (``DatasetSpec.is_current``); running on it
+    would score a method on data the current toolkit no longer makes. ``eval`` opens without
+    ``generate`` and checks the run's dataset fingerprint instead.
+    """
     from arthoi_bench.api.errors import DatasetMissingError
 
     spec = registry.get_dataset(name)
     seed = spec.default_seed if seed is None else seed
     try:
-        return spec.open(data_root, seed)
+        dataset = spec.open(data_root, seed)
     except DatasetMissingError:
         if not (spec.synthetic and generate):
             raise
+        reason = "no set"
+    else:
+        if not (generate and spec.is_current is not None and not spec.is_current(data_root, seed)):
+            return dataset
+        reason = "the cached set is from another generator or format version"
     print(
-        f"{name}: no set for seed {seed} under {data_root}; generating it (cached for later runs)",
+        f"{name}: {reason} for seed {seed} under {data_root}; generating it (cached for later runs)",
         file=sys.stderr,
     )
-    spec.generate(data_root, seed, show_progress=show_progress)
+    spec.generate(data_root, seed, show_progress=show_progress, force=True)
     return spec.open(data_root, seed)
 
 

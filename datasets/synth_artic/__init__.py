@@ -67,6 +67,12 @@ def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = F
     return generate_set(Path(root), seed, name=NAME, show_progress=show_progress, force=force)
 
 
+def _is_current(root: Path, seed: int) -> bool:
+    from arthoi_bench.datasets.synth_artic.generator import is_complete, set_folder
+
+    return is_complete(set_folder(root, NAME, seed))
+
+
 SPEC = DatasetSpec(
     name=NAME,
     description="Videos of articulated objects opening (Meta-World, kitchen, procedural assets), with GT",
@@ -74,4 +80,5 @@ SPEC = DatasetSpec(
     open=_open,
     generate=_generate,
     default_seed=0,
+    is_current=_is_current,
 )

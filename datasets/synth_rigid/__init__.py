@@ -46,6 +46,12 @@ def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = F
     return generate_set(Path(root), seed, name=NAME, show_progress=show_progress, force=force)
 
 
+def _is_current(root: Path, seed: int) -> bool:
+    from arthoi_bench.datasets.synth_rigid.generator import is_complete, set_folder
+
+    return is_complete(set_folder(root, seed, NAME))
+
+
 SPEC = DatasetSpec(
     name=NAME,
     description="An Anny human pushing a box or a chair, or lifting a box off a table; GT + pose prior",
@@ -53,4 +59,5 @@ SPEC = DatasetSpec(
     open=_open,
     generate=_generate,
     default_seed=0,
+    is_current=_is_current,
 )
