@@ -98,26 +98,6 @@ def test_part_coverage_moves_the_parts_and_batches_labels() -> None:
     assert (coverage.gaussian_weight > 0).all()
 
 
-def test_part_interior_keeps_clear_of_the_outline_and_falls_back_on_small_parts() -> None:
-    from arthoi_bench.methods.arthoi.track_refresh import part_interior
-
-    weight = np.zeros((HEIGHT, WIDTH))
-    weight[10:30, 20:44] = 1.0  # the part: rows 10–29, columns 20–43
-    mask = np.ones((HEIGHT, WIDTH), dtype=bool)
-    mask[18:22, 38:44] = False  # a hand over its right edge (not in the observed object mask)
-    inner = part_interior(weight, mask, 4.0)
-    rows, cols = np.nonzero(inner)
-    assert rows.min() == 14 and rows.max() == 25 and cols.min() == 24  # 4 px inside the outline
-    assert not inner[18:22, 34:].any() and not inner[14:26, 38:].any()  # and 4 px from the hand
-    assert inner[14, 30] and inner[25, 30] and inner[20, 24]
-    # A part 5 px wide has no pixel 4 px inside: the largest radius that leaves some (2 px) is used.
-    thin = np.zeros((HEIGHT, WIDTH))
-    thin[10:30, 20:25] = 0.7
-    fallback = part_interior(thin, np.ones((HEIGHT, WIDTH), dtype=bool), 4.0)
-    assert np.nonzero(fallback)[1].tolist() == [22] * 16 and fallback.sum() == 16
-    assert not part_interior(np.full((HEIGHT, WIDTH), 0.4), mask, 4.0).any()  # weight < ½: not the part
-
-
 def test_seed_tracks_binds_points_in_the_region_to_candidate_gaussians() -> None:
     from arthoi_bench.methods.arthoi.track_refresh import seed_tracks
 

@@ -40,12 +40,12 @@ import numpy as np
 
 from arthoi_bench.geometry.camera import project_points
 from arthoi_bench.methods.arthoi.object_gaussians import posed_means
-from arthoi_bench.methods.common.point_tracking import PointTracker, erode_mask, sample_track_points
+from arthoi_bench.methods.common.point_tracking import PointTracker, sample_track_points
 
 if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
-__all__ = ["PartCoverage", "TrackRefresher", "part_coverage", "part_interior", "seed_tracks"]
+__all__ = ["PartCoverage", "TrackRefresher", "part_coverage", "seed_tracks"]
 
 
 @dataclass(frozen=True)
@@ -126,34 +126,6 @@ def part_coverage(
     return PartCoverage(part_weight, gaussian_weight)
 
 
-def part_interior(part_weight: np.ndarray, object_mask: np.ndarray, radius_px: float) -> np.ndarray:
-    """Where a part shows, away from its outline: the pixels to put its tracks on.
-
-    A tracked point follows what its window shows. A point near the part's outline (against the static
-    base, the background or the human) has the other side in its window, and when that side is
-    textured and still the point stays with it: at frame 33 of the synth-hoi kitchen microwave all 7
-    surviving frame-0 tracks bound to the door had moved 0.2–0.5 px while the door's points moved
-    2.4–6.5 px, and the tracking loss was lowest 10° behind the truth. With ``radius_px`` > 0 tracks
-    start only where the part's whole disc of that radius shows the part; when the part is too small
-    for that, the largest radius that leaves some pixels is used. (Off by default: measured worse, see
-    :class:`TrackRefresher`'s ``interior_px``.)
-
-    Args:
-        part_weight: (H, W) the part's blending weight (:class:`PartCoverage`).
-        object_mask: (H, W) bool observed object mask (it excludes the human).
-        radius_px: the clearance from the outline, pixels.
-
-    Returns:
-        (H, W) bool: weight ≥ ½, in the object mask, and ``radius_px`` (or less, see above) inside.
-    """
-    region = (np.asarray(part_weight) >= 0.5) & np.asarray(object_mask, dtype=bool)
-    for radius in np.arange(np.floor(radius_px), 0, -1.0):
-        inner = erode_mask(region, float(radius))
-        if inner.any():
-            return inner
-    return region
-
-
 def seed_tracks(
     video: np.ndarray,
     t: int,
@@ -170,7 +142,7 @@ def seed_tracks(
     Args:
         video: (T, H, W, 3) uint8 frames.
         t: the frame the points are detected in.
-        region: (H, W) bool where to detect them (e.g. :func:`part_interior`).
+        region: (H, W) bool where to detect them.
         uv: (N, 2) every Gaussian's projection at frame t, pixels.
         candidates: indices of the Gaussians a point may bind to (the nearest within ``match_px``).
         tracker: tracks them from t on; points it does not see at t itself (e.g. next to the human,
@@ -230,10 +202,6 @@ class TrackRefresher:
             under 0.015; on a surface seen with up to about nine centres per pixel, more than 0.02.
         backend: rasterizer backend of :func:`part_coverage`.
         min_distance_px: smallest distance between detected points, pixels.
-        interior_px: new points keep this far inside the part's outline (:func:`part_interior`), pixels;
-            0 (default) seeds up to the outline. 4 px (half the L_tr window) on both the frame-0 and the
-            re-seeded tracks was measured worse on synth-artic (metaworld door 2.01° → 3.61° mean, proc
-            drawer 0.85° → 3.25°, six samples all worse) and did not cure the synth-hoi microwave.
         n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part.
     """
 
@@ -252,7 +220,6 @@ class TrackRefresher:
     min_gap: int = 5
     min_weight_px: float = 0.02
     min_distance_px: float = 2.0
-    interior_px: float = 0.0
     backend: str = "auto"
 
     def __post_init__(self) -> None:
@@ -306,7 +273,7 @@ class TrackRefresher:
         added = False
         for k in due:
             self._last_seed[k - 1] = t
-            region = part_interior(coverage.part_weight[k], self.object_masks[t], self.interior_px)
+            region = (coverage.part_weight[k] >= 0.5) & np.asarray(self.object_masks[t], dtype=bool)
             seen = coverage.gaussian_weight >= self.min_weight_px
             candidates = np.flatnonzero(seen & (self.part_of_gaussian == k))
             new = self._seed(t, region, uv, candidates)

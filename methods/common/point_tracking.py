@@ -34,7 +34,6 @@ __all__ = [
     "PointTracker",
     "TracksFileTracker",
     "dilate_masks",
-    "erode_mask",
     "frame_range",
     "sample_track_points",
     "save_tracks_file",
@@ -290,23 +289,6 @@ def dilate_masks(masks: np.ndarray, radius_px: float) -> np.ndarray:
     offsets = np.arange(-radius, radius + 1)
     disc = (np.hypot(offsets[:, None], offsets[None, :]) <= radius_px).astype(np.uint8)
     return np.stack([cv2.dilate(m.astype(np.uint8), disc).astype(bool) for m in masks])
-
-
-def erode_mask(mask: np.ndarray, radius_px: float) -> np.ndarray:
-    """Pixels of a mask whose whole disc of ``radius_px`` lies in it (outside the image counts as out).
-
-    Args:
-        mask: (H, W) bool.
-        radius_px: disc radius, pixels (≤ 0: a bool copy).
-
-    Returns:
-        (H, W) bool.
-    """
-    mask = np.asarray(mask, dtype=bool)
-    padded = np.pad(mask, int(np.ceil(max(radius_px, 0.0))) + 1, constant_values=False)
-    grown_outside = dilate_masks(~padded[None], radius_px)[0]
-    pad = (padded.shape[0] - mask.shape[0]) // 2
-    return ~grown_outside[pad : pad + mask.shape[0], pad : pad + mask.shape[1]]
 
 
 class OccluderAwareTracker:
