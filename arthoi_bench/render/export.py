@@ -23,8 +23,7 @@ a reader sees a previous export or the whole new one, never a part.
 from __future__ import annotations
 
 import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +32,7 @@ import numpy as np
 from arthoi_bench.api.errors import UserError, ValidationError
 from arthoi_bench.api.result import HOIResult
 from arthoi_bench.api.sample import Sample
-from arthoi_bench.fileio import atomic_save_npz, atomic_write_bytes, publish_file
+from arthoi_bench.fileio import atomic_save_npz, atomic_write_bytes, atomic_write_with
 
 __all__ = [
     "FRAME_DESCRIPTION",
@@ -214,20 +213,6 @@ def _render(geometry: _Geometry, sample: Sample, description: str, show_progress
     return video
 
 
-def _write_atomic(path: Path, write: Callable[[Path], object]) -> None:
-    """Let ``write`` fill a temporary file beside ``path`` (same suffix), then rename it over ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        with open(tmp, "rb") as handle:
-            os.fsync(handle.fileno())
-        publish_file(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _rgba(color: Sequence[float], n: int) -> np.ndarray:
     """(n, 4) uint8 RGBA rows of one RGB colour in [0, 1]."""
     rgba = np.round(np.append(np.asarray(color, float), 1.0) * 255.0).astype(np.uint8)
@@ -322,7 +307,7 @@ def export_sample(
     render = _render(geometry, sample, f"render {sample.id}", show_progress)
     side_by_side = np.concatenate([np.asarray(sample.video, np.uint8), render], axis=2)
     path = folder / "interaction.mp4"
-    _write_atomic(path, lambda tmp: write_mp4(side_by_side, tmp, fps=geometry.fps))
+    atomic_write_with(path, lambda tmp: write_mp4(side_by_side, tmp, fps=geometry.fps))
     written[path.name] = path
 
     path = folder / "motion.npz"
