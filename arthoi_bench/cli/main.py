@@ -427,11 +427,12 @@ def cmd_export(args: argparse.Namespace) -> int:
         if missing:
             raise UserError(f"{run.path}: no stored result for sample '{missing[0]}'")
     out = Path(args.out) if args.out else run.path / "exports"
-    for sample_id in sample_ids:  # check every sample's frames first, so a bad --frames writes nothing
-        resolve_frames(frames, run.load_result(sample_id).n_frames, f"sample '{sample_id}'")
-    for sample_id in sample_ids:
+    results = {sample_id: run.load_result(sample_id) for sample_id in sample_ids}
+    for sample_id, result in results.items():  # every sample's frames first: a bad --frames writes nothing
+        resolve_frames(frames, result.n_frames, f"sample '{sample_id}'")
+    for sample_id, result in results.items():
         sample = dataset.get(sample_id)
-        result = run.load_result(sample_id, n_points=len(sample.canonical_object.points))
+        result.validate(where=str(run.result_stem(sample_id)), n_points=len(sample.canonical_object.points))
         folder = out / check_name("sample id", sample_id)
         written = export_sample(result, sample, folder, frames=frames, show_progress=not args.quiet)
         print(f"{sample_id}: {', '.join(written)} -> {folder}")
