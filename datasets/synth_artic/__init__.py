@@ -18,9 +18,19 @@ NAME = "synth-artic"
 
 
 class SyntheticSet:
-    """A generated set on disk: ``<root>/<name>/seed-<seed>/`` (format: docs/datasets.md)."""
+    """A generated set on disk: ``<root>/<name>/seed-<seed>/`` (format: docs/datasets.md).
 
-    def __init__(self, root: Path, seed: int, name: str = NAME) -> None:
+    The synthetic datasets differ only in their name, sample reader and format version: a subclass sets
+    the class attributes ``default_name``, ``read_sample_folder`` (folder → :class:`Sample`, errors
+    naming the file and field) and ``format_version``.
+    """
+
+    default_name: str = NAME
+    read_sample_folder = staticmethod(read_sample)
+    format_version: int = FORMAT_VERSION
+
+    def __init__(self, root: Path, seed: int, name: str | None = None) -> None:
+        name = self.default_name if name is None else name
         self.name = name
         self.seed = seed
         self.root = Path(root) / name / f"seed-{seed}"
@@ -44,13 +54,13 @@ class SyntheticSet:
         """Load one sample (inputs and ground truth); errors name the file."""
         if sample_id not in self._ids:
             raise DatasetError(f"{self.name}: unknown sample '{sample_id}'{suggest(sample_id, self._ids)}")
-        return read_sample(self.root / sample_id)
+        return self.read_sample_folder(self.root / sample_id)
 
     def fingerprint(self) -> dict[str, Any]:
         """Name, format and generator versions, seed and manifest digest."""
         return {
             "name": self.name,
-            "version": str(FORMAT_VERSION),
+            "version": str(self.format_version),
             "generator_version": self.manifest.get("generator_version"),
             "seed": self.seed,
             "digest": self.manifest.get("digest"),

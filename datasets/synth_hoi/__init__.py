@@ -7,10 +7,8 @@ Light to import (the registry imports it to list datasets): the generator and it
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-from arthoi_bench.api import DatasetError, DatasetSpec, Sample
-from arthoi_bench.api.method import suggest
+from arthoi_bench.api import DatasetSpec
 from arthoi_bench.datasets.synth_artic import SyntheticSet
 from arthoi_bench.datasets.synth_hoi.storage import FORMAT_VERSION, read_hoi_sample
 
@@ -20,18 +18,9 @@ NAME = "synth-hoi"
 class SyntheticHOISet(SyntheticSet):
     """A generated synth-hoi set on disk: ``<root>/synth-hoi/seed-<seed>/`` (format: docs/datasets.md)."""
 
-    def __init__(self, root: Path, seed: int, name: str = NAME) -> None:
-        super().__init__(root, seed, name)
-
-    def get(self, sample_id: str) -> Sample:
-        """Load one sample (inputs, pose prior and ground truth); errors name the file and field."""
-        if sample_id not in self._ids:
-            raise DatasetError(f"{self.name}: unknown sample '{sample_id}'{suggest(sample_id, self._ids)}")
-        return read_hoi_sample(self.root / sample_id)
-
-    def fingerprint(self) -> dict[str, Any]:
-        """Name, format and generator versions, seed and manifest digest."""
-        return {**super().fingerprint(), "version": str(FORMAT_VERSION)}
+    default_name = NAME
+    read_sample_folder = staticmethod(read_hoi_sample)
+    format_version = FORMAT_VERSION
 
 
 def _open(root: Path, seed: int) -> SyntheticHOISet:

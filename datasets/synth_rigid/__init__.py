@@ -9,10 +9,8 @@ embree) load only when a set is generated or a sample is read.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-from arthoi_bench.api import DatasetError, DatasetSpec, Sample
-from arthoi_bench.api.method import suggest
+from arthoi_bench.api import DatasetSpec
 from arthoi_bench.datasets.synth_artic import SyntheticSet
 from arthoi_bench.datasets.synth_rigid.storage import FORMAT_VERSION, read_rigid_sample
 
@@ -22,18 +20,9 @@ NAME = "synth-rigid"
 class SyntheticRigidSet(SyntheticSet):
     """A generated synth-rigid set on disk: ``<root>/synth-rigid/seed-<seed>/`` (format: docs/datasets.md)."""
 
-    def __init__(self, root: Path, seed: int, name: str = NAME) -> None:
-        super().__init__(root, seed, name)
-
-    def get(self, sample_id: str) -> Sample:
-        """Load one sample (inputs, pose prior, scene and ground truth); errors name the file and field."""
-        if sample_id not in self._ids:
-            raise DatasetError(f"{self.name}: unknown sample '{sample_id}'{suggest(sample_id, self._ids)}")
-        return read_rigid_sample(self.root / sample_id)
-
-    def fingerprint(self) -> dict[str, Any]:
-        """Name, format and generator versions, seed and manifest digest."""
-        return {**super().fingerprint(), "version": str(FORMAT_VERSION)}
+    default_name = NAME
+    read_sample_folder = staticmethod(read_rigid_sample)
+    format_version = FORMAT_VERSION
 
 
 def _open(root: Path, seed: int) -> SyntheticRigidSet:
