@@ -257,6 +257,69 @@ def refine_sequence(
     return result.numpy()
 
 
+def solve_sequence(
+    skeleton: AnnySkeleton,
+    transl: np.ndarray,
+    global_orient: np.ndarray,
+    pose: np.ndarray,
+    targets: SequenceTargets,
+    plane: np.ndarray,
+    free_slots: Sequence[int],
+    reference: np.ndarray,
+    slot_weights: np.ndarray,
+    frames: slice,
+    config: IKConfig,
+) -> np.ndarray:
+    """Per-frame IK over ``frames`` (each warm-started from the last), then :func:`refine_sequence`.
+
+    The refinement's regulariser grows over the 4 frames at each end of ``frames``, so the motion leaves
+    and re-enters the poses around it smoothly (the hand targets there are the idle hand, which other
+    poses reach too).
+
+    Args:
+        skeleton: the body's skeleton.
+        transl: (T, 3) pelvis, world metres.
+        global_orient: (T, 3) root axis-angle, radians.
+        pose: (T, 21, 3) the poses outside ``frames`` and the warm starts of the free slots' others.
+        targets: the joint targets (points, weights, plane normals) of every frame.
+        plane: (T, K) bool, which targets are planes (their normal in ``targets.normals``).
+        free_slots: pose slots the IK moves.
+        reference: (21, 3) the regularisation pose.
+        slot_weights: (21,) regularisation weight per slot.
+        frames: the frames solved.
+        config: IK settings (``smooth_weight``, ``refine_iterations``, ``refine_lr``, ``lr_final``).
+
+    Returns:
+        (T, 21, 3) the new poses.
+    """
+    pose = np.array(pose, dtype=np.float64)
+    free = list(free_slots)
+    previous = pose[0].copy()
+    for frame in range(frames.start, frames.stop):
+        frame_targets = [
+            Target(
+                int(j), targets.points[frame, k], float(targets.weights[frame, k]),
+                targets.normals[frame, k] if plane[frame, k] else None,
+            )  # fmt: skip
+            for k, j in enumerate(targets.joints)
+            if targets.weights[frame, k] > 0
+        ]
+        warm = pose[frame].copy()
+        warm[free] = previous[free]
+        previous, _ = solve_frame(
+            skeleton, transl[frame], global_orient[frame], warm, frame_targets, free, reference, slot_weights,
+            temporal_weight=1e-4, config=config,
+        )  # fmt: skip
+        pose[frame] = previous
+    t = np.arange(len(pose))
+    ends = np.maximum(0, 1 - (t - frames.start) / 4) + np.maximum(0, 1 - (frames.stop - 1 - t) / 4)
+    return refine_sequence(
+        skeleton, transl, global_orient, pose, targets, free, reference, slot_weights, config.smooth_weight,
+        frames, frame_weights=1 + 100 * ends**2, iterations=config.refine_iterations, lr=config.refine_lr,
+        lr_final=config.lr_final,
+    )  # fmt: skip
+
+
 def _frame(direction: np.ndarray, pole: np.ndarray) -> np.ndarray:
     """(..., 3, 3) orthonormal frames with columns: direction, pole ⊥ direction, their cross product."""
     u = direction / np.linalg.norm(direction, axis=-1, keepdims=True)

@@ -50,11 +50,9 @@ from arthoi_bench.body.anny_model import POSE_JOINTS
 from arthoi_bench.datasets.synth_hoi.ik import (
     IKConfig,
     SequenceTargets,
-    Target,
     leg_ik,
-    refine_sequence,
     slot,
-    solve_frame,
+    solve_sequence,
 )
 from arthoi_bench.datasets.synth_hoi.objects import HOIObject
 from arthoi_bench.datasets.synth_hoi.skeleton import AnnySkeleton
@@ -834,32 +832,12 @@ def solve_motion(
     sequence = SequenceTargets(
         joints=joint_rows, points=np.nan_to_num(points), weights=weights, normals=normals
     )
-    previous = pose[0].copy()
     active = slice(timeline.reach_start, timeline.idle_again)
-    for frame in range(active.start, active.stop):
-        targets = [
-            Target(
-                int(j), points[frame, k], float(weights[frame, k]), normals[frame, k] if k in (2, 3) else None
-            )
-            for k, j in enumerate(joint_rows)
-            if weights[frame, k] > 0
-        ]
-        warm = pose[frame].copy()
-        warm[free] = previous[free]
-        previous, _ = solve_frame(
-            skeleton, transl[frame], orient[frame], warm, targets, free, idle, slot_weights,
-            temporal_weight=1e-4, config=config.ik,
-        )  # fmt: skip
-        pose[frame] = previous
-    # The regulariser grows near both ends of the IK interval, so the motion leaves and re-enters the idle
-    # pose smoothly (the hand targets there are the idle hand, which other poses reach too).
-    t = np.arange(n_frames)
-    ends = np.maximum(0, 1 - (t - active.start) / 4) + np.maximum(0, 1 - (active.stop - 1 - t) / 4)
-    pose = refine_sequence(
-        skeleton, transl, orient, pose, sequence, free, idle, slot_weights, config.ik.smooth_weight, active,
-        frame_weights=1 + 100 * ends**2, iterations=config.ik.refine_iterations, lr=config.ik.refine_lr,
-        lr_final=config.ik.lr_final,
-    )  # fmt: skip
+    plane = np.zeros(weights.shape, dtype=bool)
+    plane[:, 2:4] = True  # the palm's two finger bases: on the surface plane, not at a point
+    pose = solve_sequence(
+        skeleton, transl, orient, pose, sequence, plane, free, idle, slot_weights, active, config.ik
+    )
     ik_seconds = time.perf_counter() - start
     return Motion(
         transl=transl,

@@ -53,11 +53,9 @@ from arthoi_bench.body import JOINT_INDEX
 from arthoi_bench.body.anny_model import POSE_JOINTS
 from arthoi_bench.datasets.synth_hoi.ik import (
     SequenceTargets,
-    Target,
     leg_ik,
-    refine_sequence,
     slot,
-    solve_frame,
+    solve_sequence,
 )
 from arthoi_bench.datasets.synth_hoi.motion import (
     Plan,
@@ -779,33 +777,10 @@ def solve_rigid_motion(
         joints=joint_rows, points=np.nan_to_num(points), weights=weights, normals=normals
     )
     is_plane = np.abs(normals).sum(axis=2) > 0
-    previous = pose[0].copy()
     active = slice(timeline.reach_start, timeline.idle_again)
-    for frame in range(active.start, active.stop):
-        frame_targets = [
-            Target(
-                int(j),
-                points[frame, k],
-                float(weights[frame, k]),
-                normals[frame, k] if is_plane[frame, k] else None,
-            )
-            for k, j in enumerate(joint_rows)
-            if weights[frame, k] > 0
-        ]
-        warm = pose[frame].copy()
-        warm[free] = previous[free]
-        previous, _ = solve_frame(
-            skeleton, transl[frame], orient[frame], warm, frame_targets, free, idle, slot_weights,
-            temporal_weight=1e-4, config=scenario.ik,
-        )  # fmt: skip
-        pose[frame] = previous
-    t = np.arange(n_frames)
-    ends = np.maximum(0, 1 - (t - active.start) / 4) + np.maximum(0, 1 - (active.stop - 1 - t) / 4)
-    pose = refine_sequence(
-        skeleton, transl, orient, pose, sequence, free, idle, slot_weights, scenario.ik.smooth_weight, active,
-        frame_weights=1 + 100 * ends**2, iterations=scenario.ik.refine_iterations, lr=scenario.ik.refine_lr,
-        lr_final=scenario.ik.lr_final,
-    )  # fmt: skip
+    pose = solve_sequence(
+        skeleton, transl, orient, pose, sequence, is_plane, free, idle, slot_weights, active, scenario.ik
+    )
     return RigidMotion(
         transl=transl, global_orient=orient, pose=pose, phenotype=np.asarray(phenotype, np.float64),
         plan=plan,
