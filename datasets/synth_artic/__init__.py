@@ -11,7 +11,7 @@ from typing import Any
 
 from arthoi_bench.api import DatasetError, DatasetMissingError, DatasetSpec, Sample
 from arthoi_bench.api.method import suggest
-from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample
+from arthoi_bench.datasets.synth_artic.storage import FORMAT_VERSION, read_sample, set_folder
 from arthoi_bench.fileio import read_json
 
 NAME = "synth-artic"
@@ -33,7 +33,7 @@ class SyntheticSet:
         name = self.default_name if name is None else name
         self.name = name
         self.seed = seed
-        self.root = Path(root) / name / f"seed-{seed}"
+        self.root = set_folder(root, name, seed)
         manifest_path = self.root / "manifest.json"
         if not manifest_path.is_file():
             raise DatasetMissingError(
@@ -78,7 +78,7 @@ def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = F
 
 
 def _is_current(root: Path, seed: int) -> bool:
-    from arthoi_bench.datasets.synth_artic.generator import is_complete, set_folder
+    from arthoi_bench.datasets.synth_artic.generator import is_complete
 
     return is_complete(set_folder(root, NAME, seed))
 

@@ -364,11 +364,6 @@ def _write_one(job: tuple[int, str, int, SynthConfig, Path, int]) -> dict[str, A
     }
 
 
-def set_folder(root: Path, name: str, seed: int) -> Path:
-    """``<root>/<name>/seed-<seed>``."""
-    return Path(root) / name / f"seed-{seed}"
-
-
 def is_complete(folder: Path, config: SynthConfig | None = None) -> bool:
     """Whether ``folder`` holds a complete set of the current versions (and of ``config``, if given)."""
     return manifest_is_current(folder, config, GENERATOR_VERSION, FORMAT_VERSION)
@@ -421,7 +416,7 @@ def generate_set(
     Returns:
         The set folder.
     """
-    from arthoi_bench.datasets.synth_artic.storage import write_set
+    from arthoi_bench.datasets.synth_artic.storage import set_folder, write_set
 
     folder = set_folder(root, name, seed)
     if is_complete(folder, config) and not force:

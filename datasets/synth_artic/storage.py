@@ -323,6 +323,11 @@ def _npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
     return data
 
 
+def set_folder(root: Path, name: str, seed: int) -> Path:
+    """``<root>/<name>/seed-<seed>``: where a synthetic dataset's set of one seed lives."""
+    return Path(root) / name / f"seed-{seed}"
+
+
 def manifest_digest(manifest: dict[str, Any]) -> str:
     """Hash of a manifest's sample list and versions (identifies the data in run configs)."""
     core = {

@@ -36,9 +36,10 @@ def _generate(root: Path, seed: int, show_progress: bool = True, force: bool = F
 
 
 def _is_current(root: Path, seed: int) -> bool:
-    from arthoi_bench.datasets.synth_rigid.generator import is_complete, set_folder
+    from arthoi_bench.datasets.synth_artic.storage import set_folder
+    from arthoi_bench.datasets.synth_rigid.generator import is_complete
 
-    return is_complete(set_folder(root, seed, NAME))
+    return is_complete(set_folder(root, NAME, seed))
 
 
 SPEC = DatasetSpec(

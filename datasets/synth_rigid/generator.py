@@ -378,11 +378,6 @@ def _write_one(job: tuple[int, str, int, SynthRigidConfig, Path, int | None]) ->
     }
 
 
-def set_folder(root: Path, seed: int, name: str = NAME) -> Path:
-    """``<root>/<name>/seed-<seed>``."""
-    return Path(root) / name / f"seed-{seed}"
-
-
 def is_complete(folder: Path, config: SynthRigidConfig | None = None) -> bool:
     """Whether ``folder`` holds a complete set of the current versions (and of ``config``, if given)."""
     from arthoi_bench.datasets.synth_artic.generator import manifest_is_current
@@ -418,9 +413,9 @@ def generate_set(
     Returns:
         The set folder.
     """
-    from arthoi_bench.datasets.synth_artic.storage import write_set
+    from arthoi_bench.datasets.synth_artic.storage import set_folder, write_set
 
-    folder = set_folder(root, seed, name)
+    folder = set_folder(root, name, seed)
     if is_complete(folder, config) and not force:
         return folder
     workers = max(1, min(workers or min(2, os.cpu_count() or 1), len(config.samples)))
@@ -456,5 +451,4 @@ __all__ = [
     "generate_set",
     "ik_errors",
     "is_complete",
-    "set_folder",
 ]
