@@ -79,3 +79,22 @@ def sample_depth_bilinear(depth_map: np.ndarray, uv: np.ndarray) -> np.ndarray:
     value = (1 - dv) * ((1 - du) * d00 + du * d01) + dv * ((1 - du) * d10 + du * d11)
     out[inside] = np.where(valid, value, np.nan)
     return out
+
+
+#: OpenGL / Blender camera axes (x right, y up, looking along −z) → OpenCV (x right, y down, z forward).
+OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def opengl_cam2world_to_world2cam(cam2world_gl: np.ndarray) -> np.ndarray:
+    """The one conversion of OpenGL camera-to-world poses (NeRF / Blender / ArtGS) to OpenCV ``world2cam``.
+
+    The camera's y and z axes flip (columns 1 and 2 of the rotation), then the pose is inverted.
+
+    Args:
+        cam2world_gl: (..., 4, 4) rigid camera → world transforms with OpenGL camera axes.
+
+    Returns:
+        (..., 4, 4) float64 world → camera transforms with OpenCV axes.
+    """
+    cam2world_cv = np.asarray(cam2world_gl, dtype=np.float64) @ OPENGL_TO_OPENCV
+    return invert_transform(cam2world_cv)
