@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import pickle
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -92,3 +93,89 @@ def load_npz(path: Path) -> dict[str, np.ndarray]:
         raise ValidationError(f"{path}: file is missing") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
         raise ValidationError(f"{path}: corrupt or truncated npz ({exc})") from None
+
+
+#: The globals a restricted unpickler may resolve: builtin containers and scalars, and what numpy needs to
+#: rebuild arrays, dtypes and scalars (``numpy.core`` before numpy 2, ``numpy._core`` after). Anything
+#: else — ``os.system``, ``builtins.eval``, a class of some package — is refused before it is called.
+SAFE_PICKLE_GLOBALS: frozenset[tuple[str, str]] = frozenset(
+    {("builtins", name) for name in ("dict", "list", "tuple", "set", "frozenset", "str", "bytes",
+                                     "bytearray", "int", "float", "complex", "bool", "slice", "range")}
+    | {("collections", "OrderedDict"), ("_codecs", "encode"), ("numpy", "ndarray"), ("numpy", "dtype")}
+    | {(f"numpy.{core}.{module}", name) for core in ("core", "_core")
+       for module, name in (("multiarray", "_reconstruct"), ("multiarray", "scalar"),
+                            ("numeric", "_frombuffer"))}
+)  # fmt: skip
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """An unpickler for untrusted files: only :data:`SAFE_PICKLE_GLOBALS` can be resolved.
+
+    Pickles run code by naming a callable (``find_class``) and calling it; refusing every name outside
+    the allow-list keeps a pickle to plain containers, numbers, strings and numpy arrays.
+    """
+
+    def find_class(self, module: str, name: str) -> Any:
+        """Resolve an allowed global; raise :class:`pickle.UnpicklingError` for any other."""
+        if (module, name) not in SAFE_PICKLE_GLOBALS:
+            raise pickle.UnpicklingError(
+                f"refused global '{module}.{name}' (only builtin containers and numpy arrays are allowed)"
+            )
+        return super().find_class(module, name)
+
+
+def _unpickle_restricted(handle: io.BufferedIOBase, path: Path) -> Any:
+    try:
+        return RestrictedUnpickler(handle, encoding="latin1").load()
+    except pickle.UnpicklingError as exc:
+        raise ValidationError(f"{path}: unsafe or corrupt pickle ({exc})") from None
+    except (EOFError, ValueError, TypeError, AttributeError, ImportError, IndexError, KeyError) as exc:
+        raise ValidationError(f"{path}: corrupt pickle ({type(exc).__name__}: {exc})") from None
+
+
+def load_pickle_restricted(path: Path) -> Any:
+    """Read an untrusted pickle with :class:`RestrictedUnpickler`.
+
+    Raises:
+        ValidationError: missing file, a global outside :data:`SAFE_PICKLE_GLOBALS`, or a corrupt pickle;
+            the message names the file.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            return _unpickle_restricted(handle, path)
+    except FileNotFoundError:
+        raise ValidationError(f"{path}: file is missing") from None
+
+
+def load_npy_restricted(path: Path) -> Any:
+    """Read a ``.npy`` file; an object array (``np.save`` of a dict) is unpickled with the restricted rules.
+
+    ``np.save`` writes object arrays as a pickle after the npy header; ``np.load(allow_pickle=True)`` would
+    run whatever that pickle names. Here plain arrays load with ``allow_pickle=False`` and object arrays
+    through :class:`RestrictedUnpickler`; a 0-d object array (a saved dict) is returned as its item.
+
+    Raises:
+        ValidationError: missing, truncated or unsafe file (naming it).
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            try:
+                version = np.lib.format.read_magic(handle)
+                read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                               (2, 0): np.lib.format.read_array_header_2_0}.get(version)  # fmt: skip
+                if read_header is None:
+                    raise ValueError(f"unsupported npy version {version}")
+                shape, _, dtype = read_header(handle)
+            except ValueError as exc:
+                raise ValidationError(f"{path}: not a readable .npy file ({exc})") from None
+            if not dtype.hasobject:
+                handle.seek(0)
+                return np.load(handle, allow_pickle=False)
+            array = _unpickle_restricted(handle, path)
+    except FileNotFoundError:
+        raise ValidationError(f"{path}: file is missing") from None
+    if isinstance(array, np.ndarray) and array.shape == () and shape == ():
+        return array.item()
+    return array

@@ -1,4 +1,4 @@
-"""``arthoi-bench`` command line: run, eval, report, ls, metric, synth, export.
+"""``arthoi-bench`` command line: run, eval, report, ls, metric, synth, export, import.
 
 Heavy modules are imported inside the commands so that ``--help`` and ``ls`` stay fast.
 User errors print one line and exit with code 2.
@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument(
         "--data-root", default=None, help="data root (default: $ARTHOI_DATA, else the one the run used)"
     )
+    from arthoi_bench.cli.importing import add_parser as add_import_parser
+
+    add_import_parser(sub, common)  # `arthoi-bench import --from NAME PATH --dataset D`
     return parser
 
 
@@ -439,6 +442,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import(args: argparse.Namespace) -> int:
+    """``arthoi-bench import`` (implemented in :mod:`arthoi_bench.cli.importing`)."""
+    from arthoi_bench.cli import importing
+
+    return importing.cmd_import(args)
+
+
 COMMANDS = {
     "run": cmd_run,
     "eval": cmd_eval,
@@ -447,6 +457,7 @@ COMMANDS = {
     "metric": cmd_metric,
     "synth": cmd_synth,
     "export": cmd_export,
+    "import": cmd_import,
 }
 
 
