@@ -13,10 +13,12 @@ versions: :func:`build_articulation_table` raises :class:`UserError` instead.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from arthoi_bench.api.errors import UserError, ValidationError
 from arthoi_bench.fileio import atomic_write_text
@@ -43,6 +45,9 @@ class MetricColumn:
         si_unit: unit of the stored value (``"rad"``, ``"m"``, ``"ratio"``).
         optional: shown only when some run has the metric at all.
         missing_reason: footnote when the metric is ok but this value is None.
+        sample_std: print ``mean ± std`` where the std is the population std over the run's samples of
+            the per-sample value (for metrics whose run value is the mean of per-sample values), read
+            from ``metrics/<metric>@v<N>.jsonl``; runs with fewer than two scored samples show the mean.
     """
 
     column: Column
@@ -51,13 +56,15 @@ class MetricColumn:
     si_unit: str
     optional: bool = False
     missing_reason: str = ""
+    sample_std: bool = False
 
 
 def _metric_column(key: str, name: str, metric: str, value_key: str, si_unit: str, direction: str | None,
-                   fmt: str = "{:.2f}", optional: bool = False, missing_reason: str = "") -> MetricColumn:
+                   fmt: str = "{:.2f}", optional: bool = False, missing_reason: str = "",
+                   sample_std: bool = False) -> MetricColumn:
     _, display_unit = to_display(None, si_unit)
     column = Column(key, name, display_unit, direction, fmt)  # type: ignore[arg-type]
-    return MetricColumn(column, metric, value_key, si_unit, optional, missing_reason)
+    return MetricColumn(column, metric, value_key, si_unit, optional, missing_reason, sample_std)
 
 
 #: The articulation table's columns, in order. Keys ``rot_mean/max/min`` are shared with the paper rows.
@@ -222,7 +229,41 @@ def _cell(run: RunScores, spec: MetricColumn, version: int | None) -> Cell:
     value, _ = to_display(float(raw), spec.si_unit)
     n_ok, n_total = entry.get("n_ok"), entry.get("n_total")
     note = f"{spec.metric}: scored on {n_ok} of {n_total} samples" if n_ok != n_total else ""
-    return Cell(value, note)
+    std = sample_std(run, spec.metric, int(version), spec.value_key) if spec.sample_std else None  # type: ignore[arg-type]
+    return Cell(value, note, None if std is None else to_display(std, spec.si_unit)[0])
+
+
+def sample_values(run: RunScores, metric: str, version: int, value_key: str) -> dict[str, float]:
+    """Per-sample values of one metric of a run: sample id → SI value, from its ``"ok"`` records.
+
+    Only the run's own samples (``run.samples`` in ``scores.json``, when listed) count: the records
+    file can hold records of samples scored earlier.
+
+    Args:
+        run: the run's scores.
+        metric: metric name.
+        version: its version.
+        value_key: key in each record's ``values``.
+
+    Returns:
+        Values in sample-id order; samples whose record is not ok or lacks the value are left out.
+    """
+    records = RunDir(run.path).read_metric_records(f"{metric}@v{version}")
+    samples = run.run.get("samples")
+    wanted = set(samples) if isinstance(samples, list) else None
+    out = {}
+    for sample_id in sorted(records):
+        record, _digest = records[sample_id]
+        value = record.values.get(value_key)
+        if record.status == "ok" and value is not None and (wanted is None or sample_id in wanted):
+            out[sample_id] = float(value)
+    return out
+
+
+def sample_std(run: RunScores, metric: str, version: int, value_key: str) -> float | None:
+    """Population std (SI) over a run's samples of one per-sample value; None with fewer than 2 samples."""
+    values = list(sample_values(run, metric, version, value_key).values())
+    return float(np.std(values)) if len(values) >= 2 else None
 
 
 def build_articulation_table(
@@ -289,6 +330,7 @@ def build_metric_table(
     latex_label: str,
     notes: Sequence[str] = (),
     metric_versions: Mapping[str, int] | None = None,
+    extra_columns: Sequence[tuple[Column, Callable[[RunScores], Cell]]] = (),
 ) -> Table:
     """One measured row per run folder (columns from its ``scores.json``), then the paper's rows.
 
@@ -300,6 +342,8 @@ def build_metric_table(
         latex_label: its LaTeX label.
         notes: notes on the measured rows (after the list of metric versions).
         metric_versions: pinned metric versions.
+        extra_columns: columns not drawn from a metric, put before ``columns``: (column, the cell of a
+            run); paper rows fill them by column key like the others.
 
     Raises:
         UserError: no run found, or a column would mix metric versions.
@@ -318,7 +362,8 @@ def build_metric_table(
             gt_users.setdefault(", ".join(uses), set()).add(str(info["method"]))
         n_samples = str(info.get("n_samples", ""))
         labels = (str(info["method"]), str(info["ablation"]), _dataset_label(info), n_samples)
-        cells = {s.column.key: _cell(run, s, versions.get(s.metric)) for s in specs}
+        cells = {column.key: cell_of(run) for column, cell_of in extra_columns}
+        cells.update({s.column.key: _cell(run, s, versions.get(s.metric)) for s in specs})
         rows.append(Row(labels, cells, measured=True, markers=("dag",) if uses else ()))
     rows = _disambiguate(rows, runs)
     if paper is not None:
@@ -341,7 +386,7 @@ def build_metric_table(
     return Table(
         title=title,
         label_names=LABEL_NAMES,
-        columns=tuple(s.column for s in specs),
+        columns=tuple(c for c, _ in extra_columns) + tuple(s.column for s in specs),
         rows=tuple(rows),
         markers=markers,
         notes=tuple(all_notes),

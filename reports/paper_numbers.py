@@ -106,8 +106,97 @@ ABLATION = PaperTable(
     ),
 )
 
+#: Table 1 of the .tex ("Comparison of capabilities across different approaches"): 1 = ✓, 0 = ✗, in the
+#: paper's reading order (its two side-by-side halves row by row). Keys: the :data:`CAPABILITY_KEYS`.
+CAPABILITIES = PaperTable(
+    key="capabilities",
+    tex_label="tab:method-comparison",
+    number=1,
+    caption="Comparison of capabilities across different approaches",
+    setting="the paper's Table 1",
+    units={"hoi": "check", "rgb": "check", "art": "check", "phy": "check", "zs": "check"},
+    rows=tuple(
+        PaperRow(method, dict(zip(("hoi", "rgb", "art", "phy", "zs"), map(float, marks), strict=True)))
+        for method, marks in (
+            ("CHOIS", (1, 0, 0, 1, 0)),
+            ("Nifty", (1, 0, 0, 1, 0)),
+            ("LINGO", (1, 0, 0, 1, 0)),
+            ("TRUMANS", (1, 0, 0, 1, 0)),
+            ("GenZi", (1, 0, 0, 0, 1)),
+            ("ZeroHSI", (1, 0, 0, 0, 1)),
+            ("InterDreamer", (1, 0, 0, 0, 1)),
+            ("Chao et al.", (0, 0, 1, 1, 0)),
+            ("Song et al.", (0, 0, 1, 1, 0)),
+            ("ArtHOI", (1, 1, 1, 1, 1)),
+        )
+    ),
+)
+
+#: Table 2 of the .tex ("Comparison of interaction quality"), ZeroHSI's protocol on Replica scenes.
+#: ``zero_shot`` is the paper's check column (1 = ✓). Contact and penetration are in percent; the paper
+#: states no unit for smoothness and foot sliding.
+INTERACTION = PaperTable(
+    key="interaction",
+    tex_label="tab:interaction_metrics",
+    number=2,
+    caption="Comparison of interaction quality",
+    setting="ZeroHSI protocol",
+    units={"zero_shot": "check", "xclip": "score", "smoothness": "as printed (unit not stated)",
+           "foot_sliding": "as printed (unit not stated)", "contact": "%", "penetration": "%"},  # fmt: skip
+    rows=(
+        PaperRow("TRUMANS", {"zero_shot": 0.0, "xclip": 0.169, "smoothness": 0.84, "foot_sliding": 1.10,
+                             "contact": 29.07, "penetration": 0.12}),  # fmt: skip
+        PaperRow("LINGO", {"zero_shot": 0.0, "xclip": 0.205, "smoothness": 0.30, "foot_sliding": 0.43,
+                           "contact": 30.12, "penetration": 0.36}),  # fmt: skip
+        PaperRow("CHOIS", {"zero_shot": 0.0, "xclip": 0.111, "smoothness": 0.64, "foot_sliding": 1.17,
+                           "contact": 39.72, "penetration": 0.09}),  # fmt: skip
+        PaperRow("ZeroHSI", {"zero_shot": 1.0, "xclip": 0.204, "smoothness": 1.74, "foot_sliding": 0.44,
+                             "contact": 61.95, "penetration": 1.49}),  # fmt: skip
+        PaperRow("ArtHOI", {"zero_shot": 1.0, "xclip": 0.244, "smoothness": 0.87, "foot_sliding": 0.31,
+                            "contact": 75.64, "penetration": 0.08}),  # fmt: skip
+    ),
+)
+
+#: Table 4 of the .tex ("Rigid object comparison under monocular RGB").
+RIGID = PaperTable(
+    key="rigid",
+    tex_label="tab:rigid_comparison",
+    number=4,
+    caption="Rigid object comparison under monocular RGB",
+    setting="rigid objects, monocular RGB",
+    units={"foot_sliding": "as printed (unit not stated)", "contact": "%", "penetration": "%"},
+    rows=(
+        PaperRow("SAM3D+FP", {"foot_sliding": 1.72, "contact": 26.41, "penetration": 0.10}),
+        PaperRow("ZeroHSI", {"foot_sliding": 0.41, "contact": 70.32, "penetration": 1.52}),
+        PaperRow("ArtHOI", {"foot_sliding": 0.28, "contact": 76.18, "penetration": 0.06}),
+    ),
+)
+
+#: Table 5 of the .tex ("User study"): % of the 51 participants' answers preferring ArtHOI over each
+#: baseline, per criterion.
+USER_STUDY = PaperTable(
+    key="user_study",
+    tex_label="tab:user_study",
+    number=5,
+    caption="User study: percentage of participants who preferred ArtHOI over each baseline",
+    setting="51 participants, 20 sequences",
+    units={"realism": "%", "contact_quality": "%", "smoothness": "%", "overall": "%"},
+    rows=(
+        PaperRow("ArtHOI vs. TRUMANS", {"realism": 96.08, "contact_quality": 98.00, "smoothness": 92.16,
+                                        "overall": 98.04}),  # fmt: skip
+        PaperRow("ArtHOI vs. CHOIS", {"realism": 95.20, "contact_quality": 89.08, "smoothness": 94.83,
+                                      "overall": 95.28}),  # fmt: skip
+        PaperRow("ArtHOI vs. LINGO", {"realism": 90.20, "contact_quality": 87.13, "smoothness": 92.00,
+                                      "overall": 91.51}),  # fmt: skip
+        PaperRow("ArtHOI vs. ZeroHSI", {"realism": 91.18, "contact_quality": 85.41, "smoothness": 84.21,
+                                        "overall": 89.42}),  # fmt: skip
+    ),
+)
+
 #: Every transcribed table by key.
-PAPER_TABLES: dict[str, PaperTable] = {ARTICULATION.key: ARTICULATION, ABLATION.key: ABLATION}
+PAPER_TABLES: dict[str, PaperTable] = {
+    table.key: table for table in (CAPABILITIES, INTERACTION, ARTICULATION, RIGID, USER_STUDY, ABLATION)
+}
 
 
 def paper_table(key: str) -> PaperTable:

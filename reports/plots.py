@@ -1,20 +1,19 @@
 """Report figures (matplotlib, Agg backend, deterministic bytes for the same inputs and versions).
 
 Determinism: the figure is drawn with matplotlib's default style (a user's ``matplotlibrc`` cannot
-change it), at a fixed size and dpi, and saved without the "Software" metadata entry (PNG carries no
-timestamp otherwise).
+change it), at a fixed size and dpi, and saved by :func:`arthoi_bench.reports.figures.save_figure`
+(no "Software" entry or time stamp). The other figures are in :mod:`arthoi_bench.reports.figures`.
 """
 
 from __future__ import annotations
 
-import io
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from arthoi_bench.fileio import atomic_write_bytes
 from arthoi_bench.reports.articulation import choose_versions, find_run_dirs, load_run_scores
+from arthoi_bench.reports.figures import save_figure
 from arthoi_bench.store import RunDir
 from arthoi_bench.units import to_display
 
@@ -57,14 +56,18 @@ def per_frame_rotation_error(run_dir: Path, version: int) -> tuple[np.ndarray, n
 
 
 def plot_rotation_error_per_frame(
-    run_dirs: Iterable[Path | str], path: Path | str, metric_versions: Mapping[str, int] | None = None
+    run_dirs: Iterable[Path | str],
+    path: Path | str,
+    metric_versions: Mapping[str, int] | None = None,
+    also: Sequence[str] = (),
 ) -> Path:
     """Line plot of rotation error (degrees) against frame index, one line per run, ±1 std band.
 
     Args:
         run_dirs: run folders, or folders holding them.
-        path: the PNG to write (atomically).
+        path: the ``.png`` (or ``.pdf``) to write (atomically).
         metric_versions: pinned metric versions (the same rule as the table: one version per plot).
+        also: further formats (``("pdf",)``) written beside ``path`` from the same drawing.
 
     Returns:
         ``path``.
@@ -106,8 +109,6 @@ def plot_rotation_error_per_frame(
         axes.set_title(f"rotation_error v{version} per frame: mean ± 1 std over samples and parts")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
-    path = Path(path)
-    atomic_write_bytes(path, buffer.getvalue())
-    return path
+        for fmt in also:
+            save_figure(figure, Path(path).with_suffix(f".{fmt}"))
+        return save_figure(figure, path)

@@ -16,7 +16,7 @@ import csv
 import io
 import re
 import string
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -35,13 +35,15 @@ _LATEX_SPECIALS = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
     "†": r"\dag{}", "‡": r"\ddag{}", "–": "--", "—": "---", "°": r"$^\circ$", "±": r"$\pm$",
-    "≥": r"$\geq$", "≤": r"$\leq$",
+    "≥": r"$\geq$", "≤": r"$\leq$", "✓": r"\checkmark{}", "✗": r"$\times$",
 }  # fmt: skip
+#: Printed forms of a check column's values (1: has it, 0: has it not).
+CHECK_MARKS = ("✗", "✓")
 
 
 @dataclass(frozen=True)
 class Column:
-    """A value column.
+    r"""A value column.
 
     Attributes:
         key: machine name (CSV header stem, key of :attr:`Row.cells`).
@@ -49,6 +51,7 @@ class Column:
         unit: display unit (``"deg"``, ``"cm"``, ``"%"`` or ``""``); shown in the header.
         direction: ``"down"`` (lower is better), ``"up"``, or None (no arrow, never bold).
         fmt: format of a value, e.g. ``"{:.2f}"``.
+        check: a yes/no column (values 1 or 0, printed ✓ / ✗; LaTeX ``\checkmark`` needs amssymb).
     """
 
     key: str
@@ -56,9 +59,12 @@ class Column:
     unit: str = ""
     direction: Direction | None = None
     fmt: str = "{:.2f}"
+    check: bool = False
 
     def format(self, value: float) -> str:
         """The value as printed (also what "best" is decided on, so ties print alike)."""
+        if self.check:
+            return CHECK_MARKS[int(value >= 0.5)]
         return self.fmt.format(value)
 
 
@@ -70,10 +76,13 @@ class Cell:
         value: the value in the column's display unit, or None.
         note: footnote text; with ``value`` None the cell prints "n/a" and this is the reason. A None
             value without a note prints "–" (not reported).
+        std: spread printed as ``value ± std`` (same unit and format), e.g. the std over samples of a
+            per-sample mean; None prints the value alone. Bold ("best") is decided on ``value`` only.
     """
 
     value: float | None = None
     note: str = ""
+    std: float | None = None
 
     @classmethod
     def na(cls, reason: str) -> Cell:
@@ -236,7 +245,9 @@ def render_latex(table: Table) -> str:
         labels[0] += "".join(rf"\textsuperscript{{{MARKER_SYMBOLS[m][1]}}}" for m in row.markers)
         values = []
         for column in table.columns:
-            text, note = _cell_text(row, column, best, _EMPTY_LATEX, bold=r"\textbf{{{}}}")
+            text, note = _cell_text(
+                row, column, best, _EMPTY_LATEX, bold=r"\textbf{{{}}}", pm=r" $\pm$ ", escape=latex_escape
+            )
             values.append(text + (rf"\textsuperscript{{{letters[note]}}}" if note else ""))
         lines.append("    " + " & ".join(labels + values) + r" \\")
     lines += [r"    \bottomrule", r"  \end{tabular}"]
@@ -261,7 +272,8 @@ def latex_escape(text: str) -> str:
 def render_csv(table: Table) -> str:
     r"""Render as CSV: plain numbers (no bold, no markers), a ``source`` column and a ``notes`` column.
 
-    Headers are snake-case; value columns carry their unit (``rot_mean_deg``, ``type_accuracy_pct``).
+    Headers are snake-case; value columns carry their unit (``rot_mean_deg``, ``type_accuracy_pct``);
+    a column with a spread in some row is followed by ``<header>_std``; check columns hold 1 / 0.
     Missing values are empty; their reasons are in ``notes``. Numbers use up to 6 significant digits.
 
     Args:
@@ -272,7 +284,11 @@ def render_csv(table: Table) -> str:
     """
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    value_headers = [c.key + (f"_{_UNIT_CSV.get(c.unit, c.unit)}" if c.unit else "") for c in table.columns]
+    with_std = {c.key for c in table.columns if any(r.cell(c.key).std is not None for r in table.rows)}
+    value_headers = []
+    for column in table.columns:
+        header = column.key + (f"_{_UNIT_CSV.get(column.unit, column.unit)}" if column.unit else "")
+        value_headers += [header, f"{header}_std"] if column.key in with_std else [header]
     label_headers = [_snake(n) for n in table.label_names]
     writer.writerow(label_headers + ["source"] + value_headers + ["markers", "notes"])
     for row in table.rows:
@@ -280,6 +296,8 @@ def render_csv(table: Table) -> str:
         for column in table.columns:
             cell = row.cell(column.key)
             values.append("" if cell.value is None else f"{cell.value:.6g}")
+            if column.key in with_std:
+                values.append("" if cell.std is None else f"{cell.std:.6g}")
             if cell.note and cell.note not in notes:
                 notes.append(cell.note)
         markers = "; ".join(table.markers.get(m, m) for m in row.markers)
@@ -289,6 +307,51 @@ def render_csv(table: Table) -> str:
 
 def _snake(name: str) -> str:
     return re.sub(r"[^0-9a-z]+", "_", name.lower()).strip("_")
+
+
+# ----------------------------------------------------------------------------------------------- html
+def render_html(table: Table) -> str:
+    """Render as an HTML ``<table>`` fragment (with caption and footnotes) for the HTML report.
+
+    Text is HTML-escaped; bold best values are ``<strong>``; measured and reported rows carry the
+    classes ``measured`` / ``reported`` and the row's source in ``data-source``.
+
+    Args:
+        table: the table.
+
+    Returns:
+        An HTML fragment (a ``<figure class="table">``) ending in a newline.
+    """
+    from html import escape
+
+    best, letters = table.best(), table.footnote_letters()
+    slug = _snake(table.latex_label or table.title)
+    headers = list(table.label_names) + [_header(c, _UNIT_MD, _ARROW_MD) for c in table.columns]
+    lines = [f'<figure class="table" id="{escape(slug)}">', f"<figcaption>{escape(table.title)}</figcaption>",
+             "<table>", "<thead><tr>" + "".join(f"<th>{escape(h)}</th>" for h in headers) + "</tr></thead>",
+             "<tbody>"]  # fmt: skip
+    previous_group = table.rows[0].group if table.rows else 0
+    for row in table.rows:
+        kind = "measured" if row.measured else "reported"
+        rule = ' style="border-top: 2px solid #444"' if row.group != previous_group else ""
+        previous_group = row.group
+        labels = [escape(label) or _EMPTY_MD for label in row.labels]
+        labels[0] += "".join(MARKER_SYMBOLS[m][0] for m in row.markers)
+        cells = [f"<th scope=\"row\">{labels[0]}</th>"] + [f"<td>{text}</td>" for text in labels[1:]]
+        for column in table.columns:
+            text, note = _cell_text(row, column, best, _EMPTY_MD, bold="<strong>{}</strong>", escape=escape)
+            sup = f"<sup>{letters[note]}</sup>" if note else ""
+            cells.append(f'<td class="num">{text}{sup}</td>')
+        source = escape(row.source, quote=True)
+        lines.append(f'<tr class="{kind}" data-source="{source}"{rule}>' + "".join(cells) + "</tr>")
+    lines += ["</tbody>", "</table>"]
+    footer = [f"{MARKER_SYMBOLS[m][0]} {escape(text)}" for m, text in table.markers.items()]
+    footer += [f"<sup>{letter}</sup> {escape(note)}" for note, letter in letters.items()]
+    footer += [escape(note) for note in table.notes]
+    if footer:
+        lines.append('<p class="notes">' + "<br>".join(footer) + "</p>")
+    lines.append("</figure>")
+    return "\n".join(lines) + "\n"
 
 
 # -------------------------------------------------------------------------------------------- helpers
@@ -302,12 +365,17 @@ def _header(column: Column, units: Mapping[str, str], arrows: Mapping[str, str],
     return name
 
 
-def _cell_text(row: Row, column: Column, best: Mapping[str, str], empty: str, bold: str) -> tuple[str, str]:
-    """Printed value (bold when best among measured rows) and the note whose letter follows it."""
+def _cell_text(
+    row: Row, column: Column, best: Mapping[str, str], empty: str, bold: str, pm: str = " ± ",
+    escape: Callable[[str], str] = str,
+) -> tuple[str, str]:
+    """Printed value (bold when best among measured rows, then ``± std``) and the note lettered after it."""
     cell = row.cell(column.key)
     if cell.value is None:
         return ("n/a", cell.note) if cell.note else (empty, "")
-    text = column.format(cell.value)
-    if row.measured and best.get(column.key) == text:
+    text = escape(column.format(cell.value))
+    if row.measured and best.get(column.key) == column.format(cell.value):
         text = bold.format(text)
+    if cell.std is not None:
+        text += pm + column.format(cell.std)
     return text, cell.note

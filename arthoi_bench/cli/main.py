@@ -120,6 +120,46 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--out", default=None, help="folder for the table files and plots (default: <first run root>/report)"
     )
+    rep.add_argument(
+        "--table",
+        action="append",
+        choices=("capabilities", "interaction", "articulation", "rigid", "ablation", "all"),
+        default=None,
+        help="paper table(s) to write in every format, plus the figures and report.html (repeatable; "
+        "`all`: the five tables); without it: the articulation and ablation tables and the rotation plot",
+    )
+    rep.add_argument(
+        "--figure-format", choices=("png", "pdf"), default="png", help="with --table: also write PDF figures"
+    )
+    rep.add_argument("--no-html", action="store_true", help="with --table: no report.html")
+    rep.add_argument(
+        "--max-video-mb", type=float, default=40.0, help="video bytes report.html embeds, at most (MB)"
+    )
+    rep.add_argument("--max-samples", type=int, default=6, help="samples with videos in report.html")
+    rep.add_argument(
+        "--data-root", default=None, help="data root of the runs' datasets (GT contact, input videos)"
+    )
+
+    study = sub.add_parser(
+        "study",
+        parents=[common],
+        help="blinded A/B user study: build the page from two runs, score the answers",
+        description="`study make RUN_A RUN_B --out DIR` writes DIR/study.html (randomised left/right, "
+        "blinded names; answers download as JSON) and DIR/key.json; `study score DIR...` turns the answer "
+        "files in DIR/answers/ into the preference table (the paper's Table 5).",
+    )
+    study_sub = study.add_subparsers(dest="study_command", required=True, parser_class=_Parser,
+                                     metavar="make|score")  # fmt: skip
+    make = study_sub.add_parser("make", help="build the study page and its key from two run folders")
+    make.add_argument("run_a", help="run folder of system A (its exports/<sample>/interaction.mp4)")
+    make.add_argument("run_b", help="run folder of system B")
+    make.add_argument("--out", required=True, help="study folder to write")
+    make.add_argument("--seed", type=int, default=0, help="seed of trial order and left/right (default 0)")
+    make.add_argument("--samples", default=None, help="comma-separated sample ids (default: all in both)")
+    score = study_sub.add_parser("score", help="the preference table of study folders' answers")
+    score.add_argument("study_dirs", nargs="+", help="study folders (key.json, answers/*.json)")
+    score.add_argument("--format", choices=("md", "latex", "csv"), default="md", help="format printed")
+    score.add_argument("--out", default=None, help="also write user_study.md/.tex/.csv here")
 
     ls = sub.add_parser(
         "ls", parents=[common], help="list methods, ablations, datasets, metrics or a method's options"
@@ -335,10 +375,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not runs:
         raise UserError(f"no run folders (with scores.json) under {', '.join(args.run_dirs)}")
     out = Path(args.out) if args.out else Path(args.run_dirs[0]) / "report"
+    if args.table:
+        from arthoi_bench.cli.reporting import cmd_report_tables
+
+        return cmd_report_tables(args, [r.path for r in runs], out)
     texts = build_report([r.path for r in runs], out)
     print(texts[args.format])
     print(f"\n(wrote tables and plots to {out})", file=sys.stderr)
     return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """``arthoi-bench study make|score`` (implemented in :mod:`arthoi_bench.cli.reporting`)."""
+    from arthoi_bench.cli.reporting import cmd_study as run_study
+
+    return run_study(args)
 
 
 def cmd_ls(args: argparse.Namespace) -> int:
@@ -453,6 +504,7 @@ COMMANDS = {
     "run": cmd_run,
     "eval": cmd_eval,
     "report": cmd_report,
+    "study": cmd_study,
     "ls": cmd_ls,
     "metric": cmd_metric,
     "synth": cmd_synth,
