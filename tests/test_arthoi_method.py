@@ -72,6 +72,7 @@ def test_ablations_set_the_intended_flags() -> None:
 
     expected = {  # (Stage I: use_La, use_Ls, use_Ltr), (Stage II: use_Lk, use_Ls)
         "full": ((True, True, True), (True, True)),
+        "joint_opt": ((True, True, True), (True, True)),
         "no_La": ((False, True, True), (True, True)),
         "no_Lk": ((True, True, True), (False, True)),
         "no_Ls": ((True, False, True), (True, False)),
@@ -83,6 +84,7 @@ def test_ablations_set_the_intended_flags() -> None:
         assert (config.use_La, config.use_Ls, config.use_Ltr) == flags_1, name
         config_2 = stage2_config(ARTHOI.resolve_config(name), seed=0)
         assert (config_2.use_Lk, config_2.use_Ls) == flags_2, name
+        assert ARTHOI.resolve_config(name).joint_opt == (name == "joint_opt"), name
     rigid = stage1_config(RIGID.resolve_config())
     assert (rigid.use_La, rigid.use_Ls, rigid.use_Ltr) == (False, True, True)
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})

@@ -525,3 +525,46 @@ def test_render_grid_seen_weight_is_the_uncovered_part_of_the_crop(door_scene) -
     assert abs(float(seen_half.mean()) - float(seen.mean())) < 0.02  # area-resampled: the same share
     *_, no_occluder = _render_grid(sample.camera, sample.video[0], sample.masks.object[0], uv, config)
     assert bool((no_occluder == 1).all())
+
+
+# ------------------------------------------------------------------------------------------ joint_opt
+def test_joint_stage_recovers_the_door_over_all_frames_at_once(door_scene) -> None:  # noqa: ANN001
+    """The joint_opt ablation's one-stage optimisation (no human here): all frames from the identity."""
+    from arthoi_bench.methods.arthoi.joint_stage import run_joint_stage
+    from arthoi_bench.methods.arthoi.method import SPEC, TrackBinding
+    from arthoi_bench.runner import Context
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    scene = SimpleNamespace(
+        id="door", video=sample.video, n_frames=len(gt), camera=sample.camera, pose_prior=None,
+        masks=SimpleNamespace(object=sample.masks.object, human=None),
+    )  # fmt: skip
+    binding = TrackBinding(tracks, track_gaussians, len(track_gaussians), len(track_gaussians))
+    config = SPEC.resolve_config("joint_opt", {"joint_iterations": "120", "human_batch_frames": "0"})
+    assert config.joint_opt
+    out = run_joint_stage(scene, cloud, is_dynamic.astype(np.int64), binding, pairs, config, Context(seed=0))
+    assert out.part_transforms.shape == (2, len(gt), 4, 4) and out.motion is None and out.targets is None
+    np.testing.assert_allclose(out.part_transforms[:, 0], np.broadcast_to(np.eye(4), (2, 4, 4)))
+    np.testing.assert_allclose(out.part_transforms[0], np.broadcast_to(np.eye(4), (len(gt), 4, 4)))
+    errors = _errors_deg(out.part_transforms[1], gt)
+    print("joint stage errors (deg):", np.round(errors, 2))
+    # From the identity (errors 0 … 30°, mean 15°) every frame moves most of the way in 120 steps; Stage I
+    # (per frame, warm-started) does better on this scene (< 2°): the reason the paper decouples.
+    assert errors.max() < 7.5 and errors.mean() < 4.0, errors
+    assert len(out.loss_curve) == 120 and out.loss_curve[-1] < 0.2 * out.loss_curve[0]
+
+
+def test_posed_points_and_part_poses_have_known_values() -> None:
+    from arthoi_bench.methods.arthoi.joint_stage import _posed_points, part_poses
+
+    omega = torch.tensor([[0.0, 0.0, np.pi / 2], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    v = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]], dtype=torch.float64)
+    centroid = torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
+    poses = part_poses(omega, v, centroid)  # a quarter turn about z through (1, 0, 0); a shift
+    point = torch.tensor([2.0, 0.0, 0.0, 1.0], dtype=torch.float64)
+    np.testing.assert_allclose((poses @ point)[:, :3].numpy(), [[1.0, 1.0, 0.0], [2.1, 0.0, 0.0]], atol=1e-12)
+    points = torch.tensor([[2.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    two_parts = torch.stack([poses, poses.flip(0)])  # part 2 has the frames swapped
+    out = _posed_points(points, np.array([1, 2]), two_parts).numpy()
+    np.testing.assert_allclose(out[0], [[1.0, 1.0, 0.0], [0.1, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(out[1], [[2.1, 0.0, 0.0], [1.0, -1.0, 1.0]], atol=1e-12)

@@ -346,3 +346,26 @@ def test_arthoi_runs_stage_two_on_a_synth_hoi_sample(sample):
     off = SPEC.run(inputs, SPEC.resolve_config(None, {**overrides, "human_stage": "false"}),
                    Context(seed=0, show_progress=False))  # fmt: skip
     assert off.human_motion is None
+
+
+def test_arthoi_joint_opt_moves_object_and_human_in_one_stage(sample):
+    """The joint_opt ablation end to end on the tiny sample: one stage, object and body both change."""
+    from arthoi_bench.methods.arthoi.method import SPEC
+    from arthoi_bench.runner import Context
+
+    inputs = sample.for_method(())
+    overrides = {"write_outputs": "false", "joint_iterations": "12", "joint_target_every": "6",
+                 "human_batch_frames": "8", "human_gaussians": "300"}  # fmt: skip
+    config = SPEC.resolve_config("joint_opt", overrides)
+    result = SPEC.run(inputs, config, Context(seed=0, show_progress=False))
+    result.validate(n_points=len(sample.canonical_object.points))
+    assert "joint_stage" in result.timings
+    assert "stage1" not in result.timings and "stage2" not in result.timings
+    curve = result.diagnostics["joint_loss_curve"]
+    assert curve.shape == (12,) and np.isfinite(curve).all()
+    transforms = result.object_motion.part_transforms
+    if transforms.shape[0] > 1:  # the segmentation found the moving door: the stage moved it
+        assert not np.allclose(transforms[1, 1:], np.eye(4))
+    prior = inputs.pose_prior.params
+    assert not np.allclose(result.human_motion.params["pose"], prior["pose"])
+    assert result.human_motion.params["pose"].shape == prior["pose"].shape

@@ -38,7 +38,10 @@ if TYPE_CHECKING:
     from arthoi_bench.api.sample import Sample
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
-__all__ = ["HAND_JOINTS", "HumanStageOutput", "differentiable_body", "run_human_stage"]
+__all__ = [
+    "HAND_JOINTS", "HumanSetup", "HumanStageOutput", "differentiable_body", "human_contact_targets",
+    "prepare_human", "run_human_stage",
+]  # fmt: skip
 
 #: Joints that may touch the object (canonical indices).
 HAND_JOINTS: tuple[int, ...] = tuple(
@@ -147,6 +150,104 @@ def _object_views(
     return silhouettes, dynamic_points
 
 
+@dataclass(frozen=True)
+class HumanSetup:
+    """What Stage II needs of a sample that does not depend on the object's poses (:func:`prepare_human`).
+
+    Attributes:
+        body: differentiable ``body(params) → (vertices (T, V, 3), joints (T, J, 3))``.
+        root_names: the body model's root parameters.
+        prior_joints: (T, J, 3) the prior's joints, world metres.
+        hands: (V_h,) hand vertex indices; feet: ``left_foot`` / ``right_foot`` vertex indices.
+        foot_contacts: (T, 2) bool per foot (left, right), or None.
+        collision_gaussians: (Q,) indices of the moving parts' Gaussians L_c uses (subsampled).
+        render_loss: L_r^h as ``render_loss(vertices (B, V, 3), frames (B,))``, or None.
+        n_human_gaussians: Gaussians on the body (0 without L_r^h).
+    """
+
+    body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
+    root_names: tuple[str, ...]
+    prior_joints: np.ndarray
+    hands: np.ndarray
+    feet: Mapping[str, np.ndarray]
+    foot_contacts: np.ndarray | None
+    collision_gaussians: np.ndarray
+    render_loss: Callable[[Tensor, Tensor], Tensor] | None
+    n_human_gaussians: int
+
+
+def prepare_human(
+    sample: Sample,
+    part_of_gaussian: np.ndarray,
+    config: Stage2Config,
+    rng: np.random.Generator,
+    human_gaussians: int = 3000,
+    collision_points: int = 400,
+    backend: str = "auto",
+) -> HumanSetup:
+    """The body model, vertex sets, foot contacts, L_c's Gaussians and L_r^h of a sample.
+
+    Args: as :func:`run_human_stage` (``rng`` draws L_c's Gaussians, then the human Gaussians).
+
+    Raises:
+        ValidationError: the sample has no pose prior or no human masks.
+    """
+    from arthoi_bench.methods.arthoi.human_gaussians import fit_human_gaussians, human_render_loss
+
+    prior = sample.pose_prior
+    if prior is None or sample.masks.human is None:
+        raise ValidationError(f"sample '{sample.id}': Stage II needs a pose prior and human masks")
+    body, root_names, model = differentiable_body(prior.body_model, prior.constants)
+    vertices, joints = model.forward(prior.params, prior.constants)
+    camera = sample.camera
+    sets = model.vertex_sets()
+    hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
+    feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
+    foot_contacts = None
+    if prior.foot_contacts is not None:
+        contacts = np.asarray(
+            prior.foot_contacts, dtype=bool
+        )  # (left ankle, left toe, right ankle, right toe)
+        foot_contacts = np.stack([contacts[:, 0] | contacts[:, 1], contacts[:, 2] | contacts[:, 3]], axis=1)
+    dynamic = np.flatnonzero(np.asarray(part_of_gaussian) > 0)
+    chosen = np.sort(rng.choice(len(dynamic), size=min(collision_points, len(dynamic)), replace=False))
+    render_loss = None
+    n_gaussians = 0
+    if human_gaussians > 0 and config.use_Lr:
+        gaussians = fit_human_gaussians(
+            vertices[0], sample.video[0], sample.masks.human[0], camera.K, camera.world2cam, human_gaussians,
+            rng=rng, backend=backend,
+        )  # fmt: skip
+        n_gaussians = len(gaussians.vertex_index)
+        render_loss = human_render_loss(
+            gaussians, sample.video, sample.masks.human, sample.masks.object, camera.K, camera.world2cam,
+            beta=config.beta_silhouette, backend=backend,
+        )  # fmt: skip
+    return HumanSetup(
+        body, root_names, joints, hands, feet, foot_contacts, dynamic[chosen], render_loss, n_gaussians
+    )
+
+
+def human_contact_targets(
+    sample: Sample,
+    setup: HumanSetup,
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    backend: str = "auto",
+) -> ContactTargets:
+    """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I)."""
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    silhouettes, dynamic_points = _object_views(cloud, part, np.asarray(part_transforms), sample, backend)
+    camera = sample.camera
+    return derive_contact_targets(
+        setup.prior_joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
+        np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
+    )  # fmt: skip
+
+
 def run_human_stage(
     sample: Sample,
     cloud: GaussianCloud,
@@ -174,55 +275,30 @@ def run_human_stage(
     Raises:
         ValidationError: the sample has no pose prior or no human masks.
     """
-    from arthoi_bench.methods.arthoi.human_gaussians import fit_human_gaussians, human_render_loss
-    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+    from arthoi_bench.methods.arthoi.object_gaussians import posed_means
 
-    prior = sample.pose_prior
-    if prior is None or sample.masks.human is None:
-        raise ValidationError(f"sample '{sample.id}': Stage II needs a pose prior and human masks")
-    body, root_names, model = differentiable_body(prior.body_model, prior.constants)
-    vertices, joints = model.forward(prior.params, prior.constants)
-    camera = sample.camera
+    setup = prepare_human(sample, part_of_gaussian, config, rng, human_gaussians, collision_points, backend)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
-    silhouettes, dynamic_points = _object_views(cloud, part, np.asarray(part_transforms), sample, backend)
-    targets = derive_contact_targets(
-        joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
-        np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
-    )  # fmt: skip
-    sets = model.vertex_sets()
-    hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
-    feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
-    foot_contacts = None
-    if prior.foot_contacts is not None:
-        contacts = np.asarray(
-            prior.foot_contacts, dtype=bool
-        )  # (left ankle, left toe, right ankle, right toe)
-        foot_contacts = np.stack([contacts[:, 0] | contacts[:, 1], contacts[:, 2] | contacts[:, 3]], axis=1)
-    n_dynamic = int((part > 0).sum())
-    chosen = np.sort(rng.choice(n_dynamic, size=min(collision_points, n_dynamic), replace=False))
-    # L_c's object points per frame, posed once (Stage II reads them every iteration).
-    collision = np.stack([dynamic_points(t)[chosen] for t in range(sample.n_frames)]) if n_dynamic else None
+    transforms = np.asarray(part_transforms)
+    targets = human_contact_targets(sample, setup, cloud, part, transforms, backend)
+    collision = None
+    if len(setup.collision_gaussians):
+        # L_c's object points per frame, posed once (Stage II reads them every iteration).
+        collision = np.stack([
+            posed_means(cloud.means, part, transforms[1:, t])[setup.collision_gaussians]
+            for t in range(sample.n_frames)
+        ])  # fmt: skip
 
     def object_points(t: int) -> np.ndarray:
         return collision[t]
 
-    render_loss = None
-    n_gaussians = 0
-    if human_gaussians > 0 and config.use_Lr:
-        gaussians = fit_human_gaussians(
-            vertices[0], sample.video[0], sample.masks.human[0], camera.K, camera.world2cam, human_gaussians,
-            rng=rng, backend=backend,
-        )  # fmt: skip
-        n_gaussians = len(gaussians.vertex_index)
-        render_loss = human_render_loss(
-            gaussians, sample.video, sample.masks.human, sample.masks.object, camera.K, camera.world2cam,
-            beta=config.beta_silhouette, backend=backend,
-        )  # fmt: skip
+    prior = sample.pose_prior
     problem = Stage2Problem(
-        body=body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
-        root_names=root_names, targets=targets, foot_vertices=feet, foot_contacts=foot_contacts,
-        hand_vertices=hands, object_points=object_points if n_dynamic else None, render_loss=render_loss,
+        body=setup.body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
+        root_names=setup.root_names, targets=targets, foot_vertices=setup.feet,
+        foot_contacts=setup.foot_contacts, hand_vertices=setup.hands,
+        object_points=object_points if collision is not None else None, render_loss=setup.render_loss,
     )  # fmt: skip
     refined, curve = run_stage2(problem, config)
     motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))
-    return HumanStageOutput(motion, targets, curve, n_gaussians)
+    return HumanStageOutput(motion, targets, curve, setup.n_human_gaussians)

@@ -162,6 +162,17 @@ class ArthoiConfig(StageOptions):
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
     lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
+    joint_opt: bool = field(
+        default=False,
+        metadata={"help": "optimise object and human together in one stage (the paper's joint_opt ablation)"},
+    )
+    joint_iterations: int = field(default=600, metadata={"help": "joint_opt: Adam iterations"})
+    joint_render_frames: int = field(
+        default=4, metadata={"help": "joint_opt: object frames rendered per iteration (from the window)"}
+    )
+    joint_target_every: int = field(
+        default=50, metadata={"help": "joint_opt: derive the contact targets anew every this many iterations"}
+    )
 
 
 @dataclass(frozen=True)
@@ -508,6 +519,49 @@ def _human_stage(
     return human.motion
 
 
+def _joint_result(
+    sample: Sample,
+    cloud: GaussianCloud,
+    point_part: np.ndarray,
+    part_of_gaussian: np.ndarray,
+    binding: TrackBinding,
+    pairs: np.ndarray,
+    config: ArthoiConfig,
+    ctx: RunContext,
+    start: float,
+    timings: dict[str, float],
+    diagnostics: dict[str, Any],
+) -> HOIResult:
+    """The ``joint_opt`` ablation's result: :func:`run_joint_stage` instead of Stage I then Stage II."""
+    from arthoi_bench.methods.arthoi.joint_stage import run_joint_stage
+
+    tic = time.perf_counter()
+    joint = run_joint_stage(
+        sample, cloud, part_of_gaussian, binding, pairs if len(pairs) else None, config, ctx
+    )
+    timings["joint_stage"] = time.perf_counter() - tic
+    diagnostics["joint_loss_curve"] = joint.loss_curve
+    if joint.targets is not None:
+        diagnostics["n_contact_targets"] = len(joint.targets.targets)
+        diagnostics["n_contact_frames"] = int(joint.targets.contact_frames.sum())
+    n_parts = joint.part_transforms.shape[0] - 1
+    points = sample.canonical_object.points
+    joints = [
+        fit_part_joint(joint.part_transforms[k], points[point_part == k], config)
+        for k in range(1, n_parts + 1)
+    ]
+    ctx.log(
+        f"arthoi: sample '{sample.id}': joint stage {timings['joint_stage']:.1f} s, {n_parts} moving "
+        f"part(s), {len(pairs)} binding pairs"
+    )
+    timings["total"] = time.perf_counter() - start
+    return HOIResult(
+        sample_id=sample.id, method=SPEC.name, ablation="full", n_frames=sample.n_frames, fps=sample.fps,
+        object_motion=ObjectMotion(joint.part_transforms, point_part, joints=(None, *joints)),
+        human_motion=joint.motion, timings=timings, diagnostics=diagnostics,
+    )  # fmt: skip
+
+
 def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     """ArtHOI object reconstruction: segmentation + Stage I (see the module docstring).
 
@@ -580,6 +634,11 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     diagnostics["n_tracks"] = binding.n_tracked
     diagnostics["n_bound_tracks"] = binding.n_bound
 
+    if config.joint_opt:
+        return _joint_result(
+            sample, cloud, point_part, part_of_gaussian, binding, pairs, config, ctx, start, timings,
+            diagnostics,
+        )  # fmt: skip
     tic = time.perf_counter()
     stage1 = run_stage1_logged(
         sample, cloud, part_of_gaussian, binding, pairs if len(pairs) else None, config, ctx, "arthoi stage I"
@@ -629,6 +688,10 @@ SPEC = MethodSpec(
     run=run,
     ablations={
         "full": Ablation("all Stage I losses (the paper's weights)"),
+        "joint_opt": Ablation(
+            "object and human optimised together in one stage over all frames, all losses",
+            {"joint_opt": True},
+        ),
         "no_La": Ablation("without the articulation-preserving binding loss", {"use_La": False}),
         "no_Lk": Ablation("without the kinematic (contact) loss of Stage II", {"use_Lk": False}),
         "no_Ls": Ablation("without the smoothness loss (both stages)", {"use_Ls": False}),

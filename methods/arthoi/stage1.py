@@ -387,6 +387,143 @@ def _render_grid(
 
 
 # ------------------------------------------------------------------------------------------ one frame
+@dataclass(frozen=True)
+class FrameTerms:
+    """What the object losses of one frame compare against (:func:`frame_terms`).
+
+    Attributes:
+        K: (3, 3) float64 intrinsics of the (cropped, scaled) render grid.
+        width, height: the grid's size, pixels.
+        rgb: (h, w, 3) float32 target colours in [0, 1], zero outside the object mask.
+        mask: (h, w) float32 target object mask.
+        n_pixels: the object box's pixel count (the image terms divide by it).
+        seen: (h, w) float32, 0 under an occluder.
+        tracks: (Gaussian indices (M, J), weights (M, J), target pixels (M, 2)) of the usable tracks, or None.
+        pairs: (pairs (E, 2), dynamic ends (E, 3), static ends (E, 3), rest lengths (E,)) float64, or None.
+    """
+
+    K: Tensor
+    width: int
+    height: int
+    rgb: Tensor
+    mask: Tensor
+    n_pixels: float
+    seen: Tensor
+    tracks: tuple[Tensor, Tensor, Tensor] | None
+    pairs: tuple[Tensor, Tensor, Tensor, Tensor] | None
+
+
+def frame_terms(
+    cloud: CloudTensors,
+    is_dynamic: Tensor,
+    target_rgb: np.ndarray,
+    target_mask: np.ndarray,
+    tracks_t: np.ndarray | None,
+    track_gaussians: np.ndarray | None,
+    track_weights: np.ndarray | None,
+    binding_pairs: np.ndarray | None,
+    camera: Camera,
+    config: Stage1Config,
+    uv_hint: np.ndarray,
+    part_uv: np.ndarray | None = None,
+    occluder_mask: np.ndarray | None = None,
+) -> FrameTerms:
+    """The render grid and targets of one frame (arguments as in :func:`optimise_frame`).
+
+    ``uv_hint`` (N, 2): the Gaussians' projected centres at the pose the crop is built around;
+    ``part_uv``: the moving part's (``crop_to_part``), or None. Tracks count only where they are finite
+    and bound to at least one dynamic Gaussian (static ones carry no motion).
+    """
+    K, width, height, rgb, mask, n_pixels, seen = _render_grid(
+        camera, target_rgb, target_mask, uv_hint, config, part_uv, occluder_mask
+    )
+    dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
+    track_ok = None
+    if config.use_Ltr and tracks_t is not None and track_gaussians is not None and len(tracks_t) > 0:
+        idx = np.asarray(track_gaussians, dtype=np.int64)
+        idx = idx[:, None] if idx.ndim == 1 else idx
+        weights = np.ones(idx.shape) if track_weights is None else np.asarray(track_weights, dtype=np.float64)
+        dyn_np = dyn.numpy()
+        bound = (idx >= 0) & dyn_np[np.clip(idx, 0, None)]
+        weights = np.where(bound, weights, 0.0)
+        total = weights.sum(axis=1)
+        keep = np.isfinite(np.asarray(tracks_t)).all(axis=1) & (total > 0)
+        if keep.any():
+            track_ok = (
+                torch.as_tensor(np.clip(idx[keep], 0, None)),
+                torch.as_tensor(weights[keep] / total[keep, None]),
+                torch.as_tensor(np.asarray(tracks_t, dtype=np.float64)[keep]),
+            )
+    pairs_ok = None
+    if config.use_La and binding_pairs is not None and len(binding_pairs) > 0:
+        pairs = torch.as_tensor(np.asarray(binding_pairs, dtype=np.int64))
+        means64 = cloud.means.to(torch.float64)
+        rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
+        pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
+    return FrameTerms(K, width, height, rgb, mask, n_pixels, seen, track_ok, pairs_ok)
+
+
+def object_frame_loss(
+    pose: Tensor,
+    cloud: CloudTensors,
+    is_dynamic: Tensor,
+    colours: Tensor,
+    terms: FrameTerms,
+    world2cam: Tensor,
+    k_full: Tensor,
+    config: Stage1Config,
+    smooth: Tensor | None = None,
+) -> Tensor:
+    """``L_r^o + λ_a L_a (+ smooth) + λ_tr L_tr`` of one frame at ``pose`` (see the module docstring).
+
+    Args:
+        pose: (4, 4) float64 canonical → world transform of the moving part (differentiable).
+        cloud: canonical Gaussians (other moving parts already where they are).
+        is_dynamic: (N,) bool Gaussians that ``pose`` moves.
+        colours: (N, 3) the Gaussians' colours (with the part's colour gain applied).
+        terms: the frame's targets.
+        world2cam: (4, 4) float64.
+        k_full: (3, 3) float64 full-resolution intrinsics (for the tracks).
+        config: weights.
+        smooth: an already weighted smoothness term added after ``L_a`` (Stage I's ``λ_s L_s``), or None.
+
+    Returns:
+        The scalar loss (float64).
+    """
+    from arthoi_bench.methods.arthoi.object_gaussians import soft_silhouette
+    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+
+    means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(cloud.means.dtype), is_dynamic)
+    out = rasterize(
+        means, quats, cloud.scales, cloud.opacities, colours, world2cam, terms.K, terms.width, terms.height,
+        backend=config.backend,
+    )  # type: ignore[arg-type]  # fmt: skip
+    # RGB only inside the observed mask (background and occluders say nothing about the object's colour);
+    # the silhouette term covers the object's extent where it is seen (not behind an occluder). Both are
+    # means over the object's box (sums over the rendered crop divided by the box's pixel count).
+    silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
+    photometric = (terms.mask[..., None] * (out.rgb - terms.rgb) ** 2).sum() / (3 * terms.n_pixels)
+    silhouette_loss = (terms.seen * (silhouette - terms.mask) ** 2).sum() / terms.n_pixels
+    loss = photometric + config.beta_silhouette * silhouette_loss
+    if terms.pairs is not None:
+        _, dyn_rest, static_rest, rest = terms.pairs
+        moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
+        loss = loss + config.lambda_a * (((moved - static_rest).norm(dim=-1) - rest) ** 2).sum()
+    if smooth is not None:
+        loss = loss + smooth
+    if terms.tracks is not None:
+        idx, weights, targets = terms.tracks
+        canon = cloud.means.to(torch.float64)[idx.reshape(-1)]
+        uv = _project(canon @ pose[:3, :3].T + pose[:3, 3], world2cam, k_full).reshape(*idx.shape, 2)
+        predicted = (weights[..., None] * uv).sum(dim=1)
+        squared = ((predicted - targets) ** 2).sum(dim=-1)
+        if config.track_robust_px > 0:
+            scale_sq = config.track_robust_px**2
+            squared = scale_sq * torch.log1p(squared / scale_sq)
+        loss = loss + config.lambda_tr * (squared.mean() / config.track_norm_px**2)
+    return loss
+
+
 def optimise_frame(
     t: int,
     cloud: CloudTensors,
@@ -429,9 +566,6 @@ def optimise_frame(
     Returns:
         ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
     """
-    from arthoi_bench.methods.arthoi.object_gaussians import soft_silhouette
-    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
-
     del t
     dtype = cloud.means.dtype
     dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
@@ -446,33 +580,10 @@ def optimise_frame(
     centroid = moved_start[dyn].mean(dim=0) if bool(dyn.any()) else moved_start.mean(dim=0)
     uv_hint = _project(moved_start, world2cam, k_full).numpy()
     part_uv = uv_hint[dyn.numpy()] if config.crop_to_part else None
-    K, width, height, rgb_target, mask_target, n_pixels, seen = _render_grid(
-        camera, target_rgb, target_mask, uv_hint, config, part_uv, occluder_mask
-    )
-
-    # Tracks: keep the finite ones bound to at least one dynamic Gaussian.
-    track_ok = None
-    if config.use_Ltr and tracks_t is not None and track_gaussians is not None and len(tracks_t) > 0:
-        idx = np.asarray(track_gaussians, dtype=np.int64)
-        idx = idx[:, None] if idx.ndim == 1 else idx
-        weights = np.ones(idx.shape) if track_weights is None else np.asarray(track_weights, dtype=np.float64)
-        dyn_np = dyn.numpy()
-        bound = (idx >= 0) & dyn_np[np.clip(idx, 0, None)]
-        weights = np.where(bound, weights, 0.0)
-        total = weights.sum(axis=1)
-        keep = np.isfinite(np.asarray(tracks_t)).all(axis=1) & (total > 0)
-        if keep.any():
-            track_ok = (
-                torch.as_tensor(np.clip(idx[keep], 0, None)),
-                torch.as_tensor(weights[keep] / total[keep, None]),
-                torch.as_tensor(np.asarray(tracks_t, dtype=np.float64)[keep]),
-            )
-    pairs_ok = None
-    if config.use_La and binding_pairs is not None and len(binding_pairs) > 0:
-        pairs = torch.as_tensor(np.asarray(binding_pairs, dtype=np.int64))
-        means64 = cloud.means.to(torch.float64)
-        rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
-        pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
+    terms = frame_terms(
+        cloud, dyn, target_rgb, target_mask, tracks_t, track_gaussians, track_weights, binding_pairs, camera,
+        config, uv_hint, part_uv, occluder_mask,
+    )  # fmt: skip
 
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -496,50 +607,16 @@ def optimise_frame(
     for iteration in range(config.iterations):
         optimiser.zero_grad()
         pose = current_pose()
-        means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), dyn)
         colours = cloud.colors
         if gain_param is not None:
             colours = colours * (1 + dyn_colour * (gain_param.to(dtype) - 1))
-        out = rasterize(
-            means,
-            quats,
-            cloud.scales,
-            cloud.opacities,
-            colours,
-            world2cam,
-            K,
-            width,
-            height,
-            backend=config.backend,
-        )  # type: ignore[arg-type]
-        # RGB only inside the observed mask (background and occluders say nothing about the object's
-        # colour); the silhouette term covers the object's extent where it is seen (not behind an
-        # occluder). Both are means over the object's box (sums over the rendered crop divided by the
-        # box's pixel count, see _render_grid).
-        silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
-        photometric = (mask_target[..., None] * (out.rgb - rgb_target) ** 2).sum() / (3 * n_pixels)
-        silhouette_loss = (seen * (silhouette - mask_target) ** 2).sum() / n_pixels
-        loss = photometric + config.beta_silhouette * silhouette_loss
-        if pairs_ok is not None:
-            pairs, dyn_rest, static_rest, rest = pairs_ok
-            moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
-            loss = loss + config.lambda_a * (((moved - static_rest).norm(dim=-1) - rest) ** 2).sum()
+        smooth = None
         if config.use_Ls and t_prev2 is not None:
             delta = pose @ inv_prev
             diff = delta - prev_delta
             smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
-            loss = loss + config.lambda_s * smooth
-        if track_ok is not None:
-            idx, weights, targets = track_ok
-            canon = cloud.means.to(torch.float64)[idx.reshape(-1)]
-            uv = _project(canon @ pose[:3, :3].T + pose[:3, 3], world2cam, k_full).reshape(*idx.shape, 2)
-            predicted = (weights[..., None] * uv).sum(dim=1)
-            squared = ((predicted - targets) ** 2).sum(dim=-1)
-            if config.track_robust_px > 0:
-                scale_sq = config.track_robust_px**2
-                squared = scale_sq * torch.log1p(squared / scale_sq)
-            track_loss = squared.mean() / config.track_norm_px**2
-            loss = loss + config.lambda_tr * track_loss
+            smooth = config.lambda_s * smooth
+        loss = object_frame_loss(pose, cloud, dyn, colours, terms, world2cam, k_full, config, smooth)
         value = float(loss.detach())
         if not math.isfinite(value):
             break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate

@@ -477,6 +477,85 @@ class Stage2Problem:
     render_loss: Callable[[Tensor, Tensor], Tensor] | None = None
 
 
+@dataclass(frozen=True)
+class HumanLossTensors:
+    """A :class:`Stage2Problem`'s index arrays and targets as torch tensors (built once per optimisation)."""
+
+    target_frames: Tensor
+    target_joints: Tensor
+    targets: Tensor
+    hands: Tensor
+    feet: Mapping[str, Tensor]
+
+    @classmethod
+    def of(cls, problem: Stage2Problem) -> HumanLossTensors:
+        """Convert ``problem``'s targets, hand and foot vertex sets."""
+        import torch
+
+        return cls(
+            torch.as_tensor(problem.targets.frames), torch.as_tensor(problem.targets.joints),
+            torch.as_tensor(problem.targets.targets),
+            torch.as_tensor(np.asarray(problem.hand_vertices, dtype=np.int64)),
+            {k: torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in problem.foot_vertices.items()},
+        )  # fmt: skip
+
+
+def human_window_loss(
+    problem: Stage2Problem,
+    batch: Mapping[str, Tensor],
+    prior_batch: Mapping[str, Tensor],
+    frames: np.ndarray,
+    vertices: Tensor,
+    joints: Tensor,
+    config: Stage2Config,
+    tensors: HumanLossTensors,
+    object_points: Tensor | None = None,
+) -> Tensor:
+    """Stage II's loss on a window of consecutive frames (all terms but those switched off).
+
+    Args:
+        problem: the targets, vertex sets, foot contacts, object points and render loss.
+        batch: the window's body parameters (B, ...).
+        prior_batch: the prior's parameters on the window, same shapes.
+        frames: (B,) consecutive frame indices of the window.
+        vertices: (B, V, 3) ``problem.body(batch)``'s vertices.
+        joints: (B, J, 3) its joints.
+        config: weights and switches.
+        tensors: :meth:`HumanLossTensors.of` of ``problem``.
+        object_points: (B, Q, 3) object points of L_c (differentiable: joint optimisation moves the
+            object with the human); None reads ``problem.object_points`` (fixed).
+
+    Returns:
+        ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar.
+    """
+    import torch
+
+    start, window = int(frames[0]), len(frames)
+    weights = {n: config.eta_root for n in problem.root_names}
+    loss = config.lambda_p * prior_loss(batch, prior_batch, weights)
+    if config.use_Lk and len(tensors.targets):
+        inside = (tensors.target_frames >= start) & (tensors.target_frames < start + window)
+        loss = loss + config.lambda_k * kinematic_loss(
+            joints, tensors.target_frames[inside] - start, tensors.target_joints[inside],
+            tensors.targets[inside],
+        )  # fmt: skip
+    if config.use_Ls:
+        loss = loss + config.lambda_s * smoothness_loss(joints)
+    if problem.foot_contacts is not None:
+        for side, name in enumerate(("left_foot", "right_foot")):
+            intervals = contact_intervals(np.asarray(problem.foot_contacts)[frames, side])
+            loss = loss + config.lambda_fs * foot_sliding_loss(vertices[:, tensors.feet[name]], intervals)
+    if object_points is None and problem.object_points is not None:
+        object_points = torch.stack([torch.as_tensor(problem.object_points(int(t))) for t in frames])
+    if object_points is not None and len(tensors.hands):
+        loss = loss + config.lambda_c * collision_loss(
+            vertices[:, tensors.hands], object_points, config.collision_delta_m
+        )
+    if config.use_Lr and problem.render_loss is not None:
+        loss = loss + config.lambda_r * problem.render_loss(vertices, torch.as_tensor(frames))
+    return loss
+
+
 def run_stage2(
     problem: Stage2Problem, config: Stage2Config | None = None
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -503,11 +582,7 @@ def run_stage2(
     n_frames = int(next(iter(prior.values())).shape[0])
     window = n_frames if config.batch_frames <= 0 else min(config.batch_frames, n_frames)
     rng = np.random.default_rng(config.seed)
-    target_frames = torch.as_tensor(problem.targets.frames)
-    target_joints = torch.as_tensor(problem.targets.joints)
-    targets = torch.as_tensor(problem.targets.targets)
-    hands = torch.as_tensor(np.asarray(problem.hand_vertices, dtype=np.int64))
-    feet = {k: torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in problem.foot_vertices.items()}
+    tensors = HumanLossTensors.of(problem)
     history = []
     for _ in range(config.iterations):
         start = int(rng.integers(0, n_frames - window + 1))
@@ -515,28 +590,10 @@ def run_stage2(
         optimiser.zero_grad()
         batch = {n: params[n][start : start + window] for n in names}
         vertices, joints = problem.body(batch)
-        weights = {n: config.eta_root for n in problem.root_names}
-        loss = config.lambda_p * prior_loss(
-            batch, {n: prior[n][start : start + window] for n in names}, weights
-        )
-        if config.use_Lk and len(targets):
-            inside = (target_frames >= start) & (target_frames < start + window)
-            loss = loss + config.lambda_k * kinematic_loss(
-                joints, target_frames[inside] - start, target_joints[inside], targets[inside]
-            )
-        if config.use_Ls:
-            loss = loss + config.lambda_s * smoothness_loss(joints)
-        if problem.foot_contacts is not None:
-            for side, name in enumerate(("left_foot", "right_foot")):
-                intervals = contact_intervals(np.asarray(problem.foot_contacts)[frames, side])
-                loss = loss + config.lambda_fs * foot_sliding_loss(vertices[:, feet[name]], intervals)
-        if problem.object_points is not None and len(hands):
-            points = torch.stack([torch.as_tensor(problem.object_points(int(t))) for t in frames])
-            loss = loss + config.lambda_c * collision_loss(
-                vertices[:, hands], points, config.collision_delta_m
-            )
-        if config.use_Lr and problem.render_loss is not None:
-            loss = loss + config.lambda_r * problem.render_loss(vertices, torch.as_tensor(frames))
+        loss = human_window_loss(
+            problem, batch, {n: prior[n][start : start + window] for n in names}, frames, vertices, joints,
+            config, tensors,
+        )  # fmt: skip
         loss.backward()
         optimiser.step()
         history.append(float(loss.detach()))
