@@ -426,3 +426,61 @@ def test_segment_parts_finds_both_doors_of_a_two_door_cabinet(tmp_path_factory):
         assert max(ious) >= 0.4, (gt_part, ious)
     assert len(result.part_masks) == 2 and not (result.part_masks[0] & result.part_masks[1]).any()
     np.testing.assert_array_equal(result.point_is_dynamic, result.parts > 0)
+
+
+def _project_cam(points: np.ndarray, K: np.ndarray) -> np.ndarray:
+    return (points[:, :2] / points[:, 2:3]) * [K[0, 0], K[1, 1]] + K[:2, 2]
+
+
+def test_moves_as_one_body_tells_a_pushed_box_from_a_door_on_its_frame() -> None:
+    """A box pushed towards the camera (pixels near the focus of expansion barely move) is one body; a
+    door turning on a still frame is not, though both have "static" and "dynamic" tracks."""
+    from arthoi_bench.geometry.rotations import revolute_transform
+    from arthoi_bench.methods.arthoi.flow_segmentation import classify_motion, moves_as_one_body
+
+    rng = np.random.default_rng(0)
+    K = np.array([[200.0, 0.0, 96.0], [0.0, 200.0, 72.0], [0.0, 0.0, 1.0]])
+    # Box: points on its front (z = 2 m) and top, camera frame; pushed 0.5 m towards the camera.
+    front = np.column_stack([rng.uniform(-0.3, 0.3, 150), rng.uniform(-0.2, 0.2, 150), np.full(150, 2.0)])
+    top = np.column_stack([rng.uniform(-0.3, 0.3, 80), np.full(80, -0.2), rng.uniform(2.0, 2.5, 80)])
+    box = np.concatenate([front, top])
+    moved = box + [0.0, 0.0, -0.5]
+    start, end = _project_cam(box, K), _project_cam(moved, K) + rng.normal(0, 0.3, (len(box), 2))
+    labels = classify_motion(np.linalg.norm(end - start, axis=1))
+    dynamic, static = labels == 1, labels == 0
+    assert static.sum() >= 5 and dynamic.sum() >= 100  # the box centre's pixels look static
+    keep = dynamic | static
+    assert moves_as_one_body(box[keep], end[keep], dynamic[keep], K)
+    assert moves_as_one_body(box[dynamic], end[dynamic], np.ones(int(dynamic.sum()), bool), K)  # none static
+
+    # Door: the left half (frame) still, the right half turns 25° about the vertical line x = 0; the
+    # plane is seen obliquely (z = 2 + 0.8 x), as a method's camera would choose.
+    frame = np.column_stack([rng.uniform(-0.4, 0.0, 150), rng.uniform(-0.3, 0.3, 150), np.zeros(150)])
+    door = np.column_stack([rng.uniform(0.0, 0.4, 150), rng.uniform(-0.3, 0.3, 150), np.zeros(150)])
+    frame[:, 2], door[:, 2] = 2.0 + 0.8 * frame[:, 0], 2.0 + 0.8 * door[:, 0]
+    pose = revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 2.0]), np.radians(25.0))
+    turned = door @ pose[:3, :3].T + pose[:3, 3]
+    points = np.concatenate([frame, door])
+    end = np.concatenate([_project_cam(frame, K), _project_cam(turned, K)]) + rng.normal(0, 0.3, (300, 2))
+    labels = classify_motion(np.linalg.norm(end - _project_cam(points, K), axis=1))
+    dynamic, static = labels == 1, labels == 0
+    assert dynamic.sum() >= 50 and static.sum() >= 100
+    keep = dynamic | static
+    assert not moves_as_one_body(points[keep], end[keep], dynamic[keep], K)
+    assert not moves_as_one_body(points[:5], end[:5], np.ones(5, bool), K)  # too few tracks to tell
+
+    # Laptop-like: the base's visible points all lie along the hinge, so the lid's pose predicts their
+    # (tiny) image motion too; they are told from a pushed box's by hardly moving in 3D.
+    hinge = np.column_stack([rng.uniform(-0.3, 0.3, 60), np.zeros(60), rng.uniform(-0.01, 0.01, 60)])
+    lid = np.column_stack([rng.uniform(-0.3, 0.3, 200), rng.uniform(-0.3, -0.05, 200), np.zeros(200)])
+    points = np.concatenate([hinge, lid])
+    points[:, 2] += 2.0 + 0.8 * points[:, 1]
+    pose = revolute_transform(np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 2.0]), np.radians(20.0))
+    turned = points[60:] @ pose[:3, :3].T + pose[:3, 3]
+    end = np.concatenate([_project_cam(points[:60], K), _project_cam(turned, K)])
+    labels = classify_motion(np.linalg.norm(end - _project_cam(points, K), axis=1))
+    dynamic, static = labels == 1, labels == 0
+    assert static[:60].mean() > 0.9 and dynamic[60:].mean() > 0.5
+    keep = dynamic | static
+    assert not moves_as_one_body(points[keep], end[keep], dynamic[keep], K)
+    assert moves_as_one_body(points[keep], end[keep], dynamic[keep], K, min_motion_ratio=0.0)  # what 3D says

@@ -736,6 +736,83 @@ def motion_groups(
     return groups.astype(np.int64) + 1
 
 
+def moves_as_one_body(
+    points_cam: np.ndarray,
+    dst: np.ndarray,
+    is_dynamic: np.ndarray,
+    K: np.ndarray,
+    inlier_px: float = 3.0,
+    min_fraction: float = 0.8,
+    min_tracks: int = 12,
+    min_motion_ratio: float = 0.5,
+    seed: int = 0,
+) -> bool:
+    """Whether the whole object moves as one rigid body (a pushed box), not a part on a still base.
+
+    A rigid object moved towards or away from the camera hardly moves the pixels near the focus of
+    expansion: tracks there fall under τ_s and look "static", and the segmentation would cut the object
+    in two. So the tracks called static are tested against the dynamic tracks' rigid motion: one
+    perspective-n-point pose (RANSAC, then refitted to its inliers) is fitted to the dynamic tracks; the
+    object moves as one body when that pose predicts at least ``min_fraction`` of the dynamic tracks *and*
+    of the static tracks within ``inlier_px``, and moves the static tracks' points in 3D by at least
+    ``min_motion_ratio`` times the dynamic ones' (median). On an articulated object the moving part's
+    pose throws most of the base's tracks off (a door turned 20° moves base points 10 cm from its hinge
+    by centimetres); where the base's visible points all lie near the hinge (the laptops of synth-artic)
+    the pose predicts them, but because they sit on its axis and hardly move in 3D, while a pushed box's
+    "static" points move as far as the rest, along their viewing rays (beyond the paper, which assumes a
+    static base).
+
+    Args:
+        points_cam: (N, 3) track starts in the camera frame at frame 0, metres (z > 0).
+        dst: (N, 2) positions in the target frame, pixels.
+        is_dynamic: (N,) bool, True for the dynamic tracks (the others are the static ones).
+        K: (3, 3) intrinsics.
+        inlier_px: a track is predicted when the pose reprojects it within this distance, pixels.
+        min_fraction: share of each set (dynamic, static) the pose must predict.
+        min_tracks: fewer dynamic tracks than this: False (nothing to fit).
+        min_motion_ratio: the static points' median 3D motion under the pose over the dynamic inliers'.
+        seed: OpenCV's RNG seed for RANSAC.
+
+    Returns:
+        True when one rigid motion explains both sets (or all tracks are dynamic and it explains them).
+    """
+    import cv2
+
+    points_cam = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
+    dynamic = np.asarray(is_dynamic, dtype=bool)
+    if int(dynamic.sum()) < max(min_tracks, 6):
+        return False
+    K = np.asarray(K, dtype=np.float64)
+    cv2.setRNGSeed(int(seed))
+    ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+        points_cam[dynamic], dst[dynamic], K, None, iterationsCount=1000, reprojectionError=inlier_px,
+        confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
+    )  # fmt: skip
+    if not ok or inliers is None or len(inliers) < 6:
+        return False
+    members = np.flatnonzero(dynamic)[inliers.reshape(-1)]
+    ok, rvec, tvec = cv2.solvePnP(
+        points_cam[members], dst[members], K, None, rvec, tvec, useExtrinsicGuess=True,
+        flags=cv2.SOLVEPNP_ITERATIVE,
+    )  # fmt: skip
+    if not ok:
+        return False
+    projected, _ = cv2.projectPoints(points_cam, rvec, tvec, K, None)
+    predicted = np.linalg.norm(projected.reshape(-1, 2) - dst, axis=1) <= inlier_px
+    if float(predicted[dynamic].mean()) < min_fraction:
+        return False
+    if not (~dynamic).any():
+        return True
+    if float(predicted[~dynamic].mean()) < min_fraction:
+        return False
+    # Predicted, but how: static tracks near a hinge are predicted by the part's rotation because they
+    # barely move in 3D (on the axis), a pushed box's because they move along their viewing rays.
+    rotation, _ = cv2.Rodrigues(rvec)
+    moved_3d = np.linalg.norm(points_cam @ rotation.T + tvec.reshape(1, 3) - points_cam, axis=1)
+    return float(np.median(moved_3d[~dynamic])) >= min_motion_ratio * float(np.median(moved_3d[members]))
+
+
 # ------------------------------------------------------------------------------------ 9. the chain
 @dataclass(frozen=True)
 class FlowSegmentationConfig:
@@ -780,6 +857,9 @@ class FlowSegmentationConfig:
             stands in front of, it ended every track; the forward–backward check catches the rest.
         max_parts: at most this many moving parts (:func:`motion_groups`; 1: the paper's single part).
         group_inlier_px: RANSAC inlier distance of :func:`motion_groups`, pixels.
+        whole_body_check: when one rigid motion of the dynamic tracks also predicts the static ones
+            (:func:`moves_as_one_body`), the whole object is one moving part (beyond the paper).
+        whole_body_fraction: ``min_fraction`` of :func:`moves_as_one_body`.
         seed: seeds point sampling and k-means.
     """
 
@@ -809,6 +889,8 @@ class FlowSegmentationConfig:
     occluder_margin_px: float = 3.0
     max_parts: int = 3
     group_inlier_px: float = 3.0
+    whole_body_check: bool = True
+    whole_body_fraction: float = 0.8
     seed: int = 0
 
 
@@ -934,6 +1016,26 @@ def segment_parts(
     track_group = np.zeros(len(points), dtype=np.int64)
     grouped = usable & (labels == DYNAMIC) & visible[0] & visible[-1] & (depth0 > 0)
     starts = backproject_pixels(points0[grouped], depth0[grouped], camera.K, np.eye(4))  # camera frame
+    if config.whole_body_check:
+        liftable = usable & visible[0] & visible[-1] & (depth0 > 0)
+        lifted = backproject_pixels(points0[liftable], depth0[liftable], camera.K, np.eye(4))
+        if moves_as_one_body(
+            lifted, tracks[-1][liftable], labels[liftable] == DYNAMIC, camera.K, config.group_inlier_px,
+            config.whole_body_fraction, seed=config.seed,
+        ):  # fmt: skip
+            n_points = len(canonical.points)
+            return SegmentationResult(
+                point_is_dynamic=np.ones(n_points, dtype=bool), pos_prompts=pos, neg_prompts=neg, t_src=t_src,
+                t_tgt=t_tgt, binding_pairs=np.zeros((0, 2), dtype=np.int64), dynamic_mask=render.mask.copy(),
+                diagnostics={
+                    "n_tracked": int(len(points)), "n_dynamic_tracks": int((labels == DYNAMIC).sum()),
+                    "n_static_tracks": int((labels == STATIC).sum()),
+                    "n_ambiguous_tracks": int((labels == AMBIGUOUS).sum()), "render": render,
+                    "segmenter_path": "whole body (one rigid motion)", "n_track_groups": 1,
+                    "whole_body": True,
+                },
+                point_part=np.ones(n_points, dtype=np.int64), part_masks=(render.mask.copy(),),
+            )  # fmt: skip
     track_group[grouped] = motion_groups(
         starts, tracks[-1][grouped], camera.K, config.max_parts, config.group_inlier_px, seed=config.seed
     )
@@ -1051,6 +1153,7 @@ def segment_parts(
         "n_vetoed_pixels": n_vetoed,
         "n_track_groups": n_parts,
         "track_group": track_group,
+        "whole_body": False,
     }
     return SegmentationResult(
         point_is_dynamic=refined,

@@ -576,7 +576,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         one fitted joint per moving part).
         Diagnostics: ``stage1_loss_curves`` (T, iterations), ``appearance_loss`` (iterations,),
         ``n_binding_pairs``, ``pos_prompts`` / ``neg_prompts``, ``t_src`` / ``t_tgt``, track counts.
-        A sample where no point moves gives identity transforms (K = 1) and a log line.
+        A sample where no point moves gives identity transforms (K = 1) and a log line; one whose whole
+        object moves as one rigid body (the segmentation's whole-body check) gives two parts, every point
+        on part 1 and part 0 empty, as the rigid-object datasets lay it out.
     """
     from arthoi_bench.methods.arthoi.flow_segmentation import FlowSegmentationConfig, segment_parts
 
@@ -611,9 +613,10 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         "n_dynamic_tracks": int(segmentation.diagnostics.get("n_dynamic_tracks", 0)),
         "n_moving_parts": n_parts,
     }
-    if not is_dynamic.any() or is_dynamic.all():
-        what = "no" if not is_dynamic.any() else "every"
-        ctx.log(f"arthoi: sample '{sample.id}': segmentation found {what} Gaussian moving; static result")
+    if is_dynamic.all():  # a rigid object moved as a whole: one moving part, an empty static base
+        ctx.log(f"arthoi: sample '{sample.id}': the whole object moves as one rigid body (one moving part)")
+    if not is_dynamic.any():
+        ctx.log(f"arthoi: sample '{sample.id}': segmentation found no Gaussian moving; static result")
         static = _static_result(sample, 1, timings, diagnostics)
         still = np.zeros(len(cloud), dtype=np.int64)  # one static part: no contact frames, no targets
         human_motion = _human_stage(
