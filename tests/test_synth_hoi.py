@@ -348,24 +348,31 @@ def test_arthoi_runs_stage_two_on_a_synth_hoi_sample(sample):
     assert off.human_motion is None
 
 
-def test_arthoi_joint_opt_moves_object_and_human_in_one_stage(sample):
-    """The joint_opt ablation end to end on the tiny sample: one stage, object and body both change."""
-    from arthoi_bench.methods.arthoi.method import SPEC
+def test_joint_stage_moves_object_and_human_together(sample):
+    """The joint_opt stage on the tiny sample, given its true moving part (a test of the stage, not of the
+    segmentation, which on this 64×48 video may find nothing moving): object and body both change."""
+    from arthoi_bench.methods.arthoi.flow_segmentation import render_canonical
+    from arthoi_bench.methods.arthoi.joint_stage import run_joint_stage
+    from arthoi_bench.methods.arthoi.method import SPEC, build_cloud, track_object
     from arthoi_bench.runner import Context
 
     inputs = sample.for_method(())
     overrides = {"write_outputs": "false", "joint_iterations": "12", "joint_target_every": "6",
-                 "human_batch_frames": "8", "human_gaussians": "300"}  # fmt: skip
+                 "human_batch_frames": "8", "human_gaussians": "300",
+                 "appearance_iterations": "0"}  # fmt: skip
     config = SPEC.resolve_config("joint_opt", overrides)
-    result = SPEC.run(inputs, config, Context(seed=0, show_progress=False))
-    result.validate(n_points=len(sample.canonical_object.points))
-    assert "joint_stage" in result.timings
-    assert "stage1" not in result.timings and "stage2" not in result.timings
-    curve = result.diagnostics["joint_loss_curve"]
-    assert curve.shape == (12,) and np.isfinite(curve).all()
-    transforms = result.object_motion.part_transforms
-    if transforms.shape[0] > 1:  # the segmentation found the moving door: the stage moved it
-        assert not np.allclose(transforms[1, 1:], np.eye(4))
+    ctx = Context(seed=0, show_progress=False)
+    render = render_canonical(inputs)
+    cloud, _ = build_cloud(inputs, config, ctx, render)
+    part = (sample.ground_truth.point_part_labels[cloud.point_index] > 0).astype(np.int64)
+    assert 0 < part.sum() < len(part)
+    binding = track_object(inputs, cloud, render.point_visible, config)
+    out = run_joint_stage(inputs, cloud, part, binding, None, config, ctx)
+    assert out.part_transforms.shape == (2, sample.n_frames, 4, 4)
+    assert not np.allclose(out.part_transforms[1, 1:], np.eye(4))  # the door moved
+    assert out.loss_curve.shape == (12,) and np.isfinite(out.loss_curve).all()
+    assert out.targets is not None and out.motion is not None
     prior = inputs.pose_prior.params
-    assert not np.allclose(result.human_motion.params["pose"], prior["pose"])
-    assert result.human_motion.params["pose"].shape == prior["pose"].shape
+    assert out.motion.params["pose"].shape == prior["pose"].shape
+    assert not np.allclose(out.motion.params["pose"], prior["pose"])  # the body moved in the same stage
+    assert np.isfinite(out.motion.params["transl"]).all()
