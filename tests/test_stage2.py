@@ -159,6 +159,29 @@ def test_sparse_collision_loss_equals_the_dense_one() -> None:
     assert far.item() == 0.0 and far.requires_grad  # no pair: zero, still part of the graph
 
 
+def test_signed_collision_loss_pushes_penetrating_vertices_out() -> None:
+    """A plane z = 0 (normal +z): outside within δ and inside are penalised, both pushed to +z; the
+    paper's unsigned hinge pushes the vertex below the plane further down."""
+    from arthoi_bench.methods.arthoi.stage2 import signed_collision_loss
+
+    grid = np.stack(np.meshgrid(np.linspace(-0.1, 0.1, 41), np.linspace(-0.1, 0.1, 41)), -1).reshape(-1, 2)
+    plane = torch.tensor(np.column_stack([grid, np.zeros(len(grid))])[None], dtype=torch.float64)
+    normals = torch.zeros_like(plane)
+    normals[..., 2] = 1.0
+    verts = torch.tensor([[[0.0011, 0.0, 0.004], [0.0, 0.0011, -0.004], [0.0, 0.0, 0.02], [0.5, 0.5, 0.0]]],
+                         dtype=torch.float64, requires_grad=True)  # fmt: skip
+    loss = signed_collision_loss(verts, plane, normals, delta_m=0.01, reach_m=0.03)
+    assert loss.item() == pytest.approx((0.01 - 0.004) + (0.01 + 0.004), abs=1e-12)
+    (grad,) = torch.autograd.grad(loss, verts)
+    np.testing.assert_allclose(grad[0, :2].numpy(), [[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]], atol=1e-12)
+    np.testing.assert_allclose(grad[0, 2:].numpy(), 0.0)  # clear of δ; out of reach
+    unsigned = collision_loss(verts, plane, delta_m=0.01)
+    (grad_unsigned,) = torch.autograd.grad(unsigned, verts)
+    assert grad_unsigned[0, 1, 2].item() > 0  # descent moves the inside vertex further in
+    far = signed_collision_loss(verts.detach() + 1.0, plane, normals)
+    assert far.item() == 0.0
+
+
 # ------------------------------------------------------------------------------------------ optimisation
 def _rodrigues(omega: torch.Tensor) -> torch.Tensor:
     """(..., 3) axis-angle → (..., 3, 3)."""

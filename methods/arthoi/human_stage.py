@@ -160,7 +160,8 @@ class HumanSetup:
         prior_joints: (T, J, 3) the prior's joints, world metres.
         hands: (V_h,) hand vertex indices; feet: ``left_foot`` / ``right_foot`` vertex indices.
         foot_contacts: (T, 2) bool per foot (left, right), or None.
-        collision_gaussians: (Q,) indices of the moving parts' Gaussians L_c uses (subsampled).
+        collision_gaussians: (Q,) indices of the Gaussians L_c uses: all of them for the signed L_c
+            (``collision_signed``; none when nothing moves), else a subsample of the moving parts'.
         render_loss: L_r^h as ``render_loss(vertices (B, V, 3), frames (B,))``, or None.
         n_human_gaussians: Gaussians on the body (0 without L_r^h).
     """
@@ -210,7 +211,11 @@ def prepare_human(
         )  # (left ankle, left toe, right ankle, right toe)
         foot_contacts = np.stack([contacts[:, 0] | contacts[:, 1], contacts[:, 2] | contacts[:, 3]], axis=1)
     dynamic = np.flatnonzero(np.asarray(part_of_gaussian) > 0)
-    chosen = np.sort(rng.choice(len(dynamic), size=min(collision_points, len(dynamic)), replace=False))
+    if config.collision_signed:  # every Gaussian of every part: a k-d tree finds the few near the hands
+        collision_gaussians = np.arange(len(part_of_gaussian)) if len(dynamic) else dynamic
+    else:  # the paper's hinge on the moving parts' points (subsampled: it is differentiated pairwise)
+        chosen = np.sort(rng.choice(len(dynamic), size=min(collision_points, len(dynamic)), replace=False))
+        collision_gaussians = dynamic[chosen]
     render_loss = None
     n_gaussians = 0
     if human_gaussians > 0 and config.use_Lr:
@@ -224,8 +229,13 @@ def prepare_human(
             beta=config.beta_silhouette, backend=backend,
         )  # fmt: skip
     return HumanSetup(
-        body, root_names, joints, hands, feet, foot_contacts, dynamic[chosen], render_loss, n_gaussians
+        body, root_names, joints, hands, feet, foot_contacts, collision_gaussians, render_loss, n_gaussians
     )
+
+
+def gaussian_normals(sample: Sample, cloud: GaussianCloud) -> np.ndarray:
+    """(N, 3) canonical outward normals of the object Gaussians (their canonical points' normals)."""
+    return np.asarray(sample.canonical_object.point_normals, dtype=np.float64)[cloud.point_index]
 
 
 def human_contact_targets(
@@ -281,23 +291,34 @@ def run_human_stage(
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(sample, setup, cloud, part, transforms, backend)
-    collision = None
+    collision = normals = None
     if len(setup.collision_gaussians):
-        # L_c's object points per frame, posed once (Stage II reads them every iteration).
+        # L_c's object points (and normals) per frame, posed once (Stage II reads them every iteration).
         collision = np.stack([
             posed_means(cloud.means, part, transforms[1:, t])[setup.collision_gaussians]
             for t in range(sample.n_frames)
         ])  # fmt: skip
+        if config.collision_signed:
+            canonical = gaussian_normals(sample, cloud)[setup.collision_gaussians]
+            labels = part[setup.collision_gaussians]
+            normals = np.repeat(canonical[None], sample.n_frames, axis=0)
+            for k in range(1, transforms.shape[0]):
+                on_part = labels == k
+                normals[:, on_part] = np.einsum("tij,qj->tqi", transforms[k, :, :3, :3], canonical[on_part])
 
     def object_points(t: int) -> np.ndarray:
         return collision[t]
+
+    def object_normals(t: int) -> np.ndarray:
+        return normals[t]
 
     prior = sample.pose_prior
     problem = Stage2Problem(
         body=setup.body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
         root_names=setup.root_names, targets=targets, foot_vertices=setup.feet,
         foot_contacts=setup.foot_contacts, hand_vertices=setup.hands,
-        object_points=object_points if collision is not None else None, render_loss=setup.render_loss,
+        object_points=object_points if collision is not None else None,
+        object_normals=object_normals if normals is not None else None, render_loss=setup.render_loss,
     )  # fmt: skip
     refined, curve = run_stage2(problem, config)
     motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))

@@ -99,23 +99,26 @@ def _smoothness(poses: Tensor, length_m: float) -> Tensor:
     return total
 
 
-def _posed_points(points: Tensor, labels: np.ndarray, poses: Tensor) -> Tensor:
-    """Points of moving parts posed per frame, differentiable in the poses.
+def _posed_points(points: Tensor, labels: np.ndarray, poses: Tensor, directions: bool = False) -> Tensor:
+    """Object points posed per frame, differentiable in the poses.
 
     Args:
-        points: (Q, 3) canonical points, metres.
-        labels: (Q,) their parts, 1 … K.
+        points: (Q, 3) canonical points, metres (or unit directions, with ``directions``).
+        labels: (Q,) their parts, 0 (static: unmoved) … K.
         poses: (K, B, 4, 4) the moving parts' transforms at B frames.
+        directions: rotate only (normals), no translation.
 
     Returns:
-        (B, Q, 3) world points.
+        (B, Q, 3) world points (or directions).
     """
     import torch
 
-    out = torch.zeros((poses.shape[1], len(points), 3), dtype=poses.dtype)
+    out = points[None].expand(poses.shape[1], -1, -1)
     for k in range(poses.shape[0]):
         on_part = torch.as_tensor(labels == k + 1)
-        moved = torch.einsum("bij,qj->bqi", poses[k, :, :3, :3], points) + poses[k, :, None, :3, 3]
+        moved = torch.einsum("bij,qj->bqi", poses[k, :, :3, :3], points)
+        if not directions:
+            moved = moved + poses[k, :, None, :3, 3]
         out = torch.where(on_part[None, :, None], moved, out)
     return out
 
@@ -145,7 +148,7 @@ def run_joint_stage(
     """
     import torch
 
-    from arthoi_bench.methods.arthoi.human_stage import human_contact_targets, prepare_human
+    from arthoi_bench.methods.arthoi.human_stage import gaussian_normals, human_contact_targets, prepare_human
     from arthoi_bench.methods.arthoi.method import stage1_config, stage2_config
     from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _project, frame_terms, object_frame_loss
     from arthoi_bench.methods.arthoi.stage2 import HumanLossTensors, Stage2Problem, human_window_loss
@@ -164,9 +167,10 @@ def run_joint_stage(
     world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
     k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
 
-    human = None
+    human = normals64 = None
     if config.human_stage and sample.pose_prior is not None and sample.masks.human is not None:
         human = prepare_human(sample, part, s2, ctx.rng, config.human_gaussians, backend=config.backend)
+        normals64 = torch.as_tensor(gaussian_normals(sample, cloud), dtype=torch.float64)
     occluders = None
     if s1.occluder_aware and sample.masks.human is not None:
         from arthoi_bench.methods.common.point_tracking import dilate_masks
@@ -265,12 +269,15 @@ def run_joint_stage(
         if human is not None:
             batch = {n: p[start : start + window] for n, p in body_params.items()}
             vertices, joints = human.body(batch)
-            object_points = None
+            object_points = object_normals = None
             if collision is not None:
-                object_points = _posed_points(means64[collision], part[collision.numpy()], poses[:, frames])
+                labels = part[collision.numpy()]
+                object_points = _posed_points(means64[collision], labels, poses[:, frames])
+                if s2.collision_signed:
+                    object_normals = _posed_points(normals64[collision], labels, poses[:, frames], True)
             loss = loss + human_window_loss(
                 problem, batch, {n: p[start : start + window] for n, p in prior_params.items()}, frames,
-                vertices, joints, s2, loss_tensors, object_points,
+                vertices, joints, s2, loss_tensors, object_points, object_normals,
             )  # fmt: skip
         value = float(loss.detach())
         if not math.isfinite(value):

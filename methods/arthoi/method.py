@@ -162,6 +162,11 @@ class ArthoiConfig(StageOptions):
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
     lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
+    collision_signed: bool = field(
+        default=True,
+        metadata={"help": "Stage II: L_c pushes hand vertices behind any object surface back out along its "
+                  "normal (false: the paper's unsigned hinge on moving-part points)"},
+    )  # fmt: skip
     joint_opt: bool = field(
         default=False,
         metadata={"help": "optimise object and human together in one stage (the paper's joint_opt ablation)"},
@@ -211,7 +216,8 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
     return Stage2Config(
         iterations=config.human_iterations, batch_frames=config.human_batch_frames, lambda_k=config.lambda_k,
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
-        lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls, seed=seed,
+        lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
+        collision_signed=config.collision_signed, seed=seed,
     )  # fmt: skip
 
 

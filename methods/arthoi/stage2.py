@@ -339,6 +339,49 @@ def collision_loss(hand_vertices: Tensor, object_points: Tensor, delta_m: float 
     return torch.clamp(delta_m - distance, min=0.0).sum()
 
 
+def signed_collision_loss(
+    vertices: Tensor,
+    object_points: Tensor,
+    object_normals: Tensor,
+    delta_m: float = 0.01,
+    reach_m: float = 0.03,
+) -> Tensor:
+    """L_c with a side (beyond the paper): ``Σ_t Σ_v max(0, δ − n_q · (v − q))`` over body vertices v.
+
+    q is v's nearest object point within ``reach_m`` (found on detached copies with a k-d tree per frame)
+    and n_q its outward normal; vertices with no object point that near add nothing. The paper's hinge
+    ``max(0, δ − ‖v − q‖)`` has no inside: a vertex that has passed through the surface is pushed away
+    from the nearest surface point, i.e. further in. Here a vertex in front of the surface is held δ
+    off it and one behind it is pushed back out along the normal.
+
+    Args:
+        vertices: (T, V, 3) body vertices (hands), metres.
+        object_points: (T, Q, 3) object surface points (Gaussian centres) at the same frames.
+        object_normals: (T, Q, 3) their unit outward normals.
+        delta_m: the clearance δ, metres.
+        reach_m: only object points this close to a vertex count, metres.
+    """
+    import torch
+    from scipy.spatial import cKDTree
+
+    verts = vertices.detach().cpu().numpy()
+    points = object_points.detach().cpu().numpy()
+    frames, kept, nearest = [], [], []
+    for t in range(verts.shape[0]):
+        distance, index = cKDTree(points[t]).query(verts[t], distance_upper_bound=reach_m)
+        near = np.flatnonzero(np.isfinite(distance))
+        if len(near):
+            frames.append(np.full(len(near), t, dtype=np.int64))
+            kept.append(near.astype(np.int64))
+            nearest.append(np.asarray(index, dtype=np.int64)[near])
+    if not frames:
+        return vertices.sum() * 0.0
+    t_idx, v_idx, q_idx = (torch.as_tensor(np.concatenate(a)) for a in (frames, kept, nearest))
+    offset = vertices[t_idx, v_idx] - object_points[t_idx, q_idx]
+    signed = (offset * object_normals[t_idx, q_idx]).sum(dim=-1)
+    return torch.clamp(delta_m - signed, min=0.0).sum()
+
+
 def collision_loss_dense(hand_vertices: Tensor, object_points: Tensor, delta_m: float = 0.01) -> Tensor:
     """:func:`collision_loss` over all pairs (``torch.cdist``): the reference it is tested against."""
     import torch
@@ -374,6 +417,18 @@ class Stage2Config:
     beta_silhouette: float = field(default=0.1, metadata={"help": "β^h of the human silhouette term"})
     eta_root: float = field(default=1.0, metadata={"help": "η: prior weight of the root parameters"})
     collision_delta_m: float = field(default=0.01, metadata={"help": "δ of the collision hinge, metres"})
+    collision_signed: bool = field(
+        default=True,
+        metadata={"help": "L_c on the side of the surface (normals; all object parts) instead of the paper's "
+                  "unsigned hinge on moving-part points"},
+    )  # fmt: skip
+    collision_reach_m: float = field(
+        default=0.03, metadata={"help": "signed L_c: object points within this of a vertex count, metres"}
+    )
+    collision_clearance_m: float = field(
+        default=0.0,
+        metadata={"help": "signed L_c: vertices closer than this in front of the surface count too, metres"},
+    )
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -463,6 +518,7 @@ class Stage2Problem:
         foot_contacts: (T, 2) bool contact of each foot (left, right), or None.
         hand_vertices: (V_h,) vertex indices of the hands (for L_c).
         object_points: t ↦ (Q, 3) object surface points at frame t (for L_c), or None.
+        object_normals: t ↦ (Q, 3) their outward normals (the signed L_c), or None.
         render_loss: ``render_loss(vertices (B, V, 3), frames (B,)) → scalar`` (L_r^h), or None.
     """
 
@@ -474,6 +530,7 @@ class Stage2Problem:
     foot_contacts: np.ndarray | None
     hand_vertices: np.ndarray
     object_points: Callable[[int], np.ndarray] | None = None
+    object_normals: Callable[[int], np.ndarray] | None = None
     render_loss: Callable[[Tensor, Tensor], Tensor] | None = None
 
 
@@ -510,6 +567,7 @@ def human_window_loss(
     config: Stage2Config,
     tensors: HumanLossTensors,
     object_points: Tensor | None = None,
+    object_normals: Tensor | None = None,
 ) -> Tensor:
     """Stage II's loss on a window of consecutive frames (all terms but those switched off).
 
@@ -524,6 +582,8 @@ def human_window_loss(
         tensors: :meth:`HumanLossTensors.of` of ``problem``.
         object_points: (B, Q, 3) object points of L_c (differentiable: joint optimisation moves the
             object with the human); None reads ``problem.object_points`` (fixed).
+        object_normals: (B, Q, 3) their outward normals (the signed L_c), or None (with ``object_points``
+            None: ``problem.object_normals``).
 
     Returns:
         ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar.
@@ -547,10 +607,17 @@ def human_window_loss(
             loss = loss + config.lambda_fs * foot_sliding_loss(vertices[:, tensors.feet[name]], intervals)
     if object_points is None and problem.object_points is not None:
         object_points = torch.stack([torch.as_tensor(problem.object_points(int(t))) for t in frames])
+        if problem.object_normals is not None:
+            object_normals = torch.stack([torch.as_tensor(problem.object_normals(int(t))) for t in frames])
     if object_points is not None and len(tensors.hands):
-        loss = loss + config.lambda_c * collision_loss(
-            vertices[:, tensors.hands], object_points, config.collision_delta_m
-        )
+        hands = vertices[:, tensors.hands]
+        if config.collision_signed and object_normals is not None:
+            collision = signed_collision_loss(
+                hands, object_points, object_normals, config.collision_clearance_m, config.collision_reach_m
+            )
+        else:
+            collision = collision_loss(hands, object_points, config.collision_delta_m)
+        loss = loss + config.lambda_c * collision
     if config.use_Lr and problem.render_loss is not None:
         loss = loss + config.lambda_r * problem.render_loss(vertices, torch.as_tensor(frames))
     return loss
