@@ -180,6 +180,14 @@ def test_signed_collision_loss_pushes_penetrating_vertices_out() -> None:
     assert grad_unsigned[0, 1, 2].item() > 0  # descent moves the inside vertex further in
     far = signed_collision_loss(verts.detach() + 1.0, plane, normals)
     assert far.item() == 0.0
+    # Beside the plane's edge (x = 0.1) and below its level: outside the panel; its nearest point is on the
+    # edge, 2 cm along the surface: counted without a footprint, not with a 1.5 cm one.
+    beside = torch.tensor([[[0.12, 0.0, -0.004]]], dtype=torch.float64)
+    assert signed_collision_loss(beside, plane, normals, 0.0, 0.03).item() == pytest.approx(0.004)
+    assert signed_collision_loss(beside, plane, normals, 0.0, 0.03, footprint_m=0.015).item() == 0.0
+    inside = torch.tensor([[[0.0011, 0.0, -0.004]]], dtype=torch.float64)
+    kept = signed_collision_loss(inside, plane, normals, 0.0, 0.03, footprint_m=0.015)
+    assert kept.item() == pytest.approx(0.004)
 
 
 # ------------------------------------------------------------------------------------------ optimisation

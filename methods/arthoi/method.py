@@ -163,9 +163,9 @@ class ArthoiConfig(StageOptions):
     lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
     collision_signed: bool = field(
-        default=True,
+        default=False,
         metadata={"help": "Stage II: L_c pushes hand vertices behind any object surface back out along its "
-                  "normal (false: the paper's unsigned hinge on moving-part points)"},
+                  "normal (default: the paper's unsigned hinge on moving-part points; docs/arthoi.md)"},
     )  # fmt: skip
     joint_opt: bool = field(
         default=False,

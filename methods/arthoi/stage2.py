@@ -345,6 +345,7 @@ def signed_collision_loss(
     object_normals: Tensor,
     delta_m: float = 0.01,
     reach_m: float = 0.03,
+    footprint_m: float | None = None,
 ) -> Tensor:
     """L_c with a side (beyond the paper): ``Σ_t Σ_v max(0, δ − n_q · (v − q))`` over body vertices v.
 
@@ -360,6 +361,9 @@ def signed_collision_loss(
         object_normals: (T, Q, 3) their unit outward normals.
         delta_m: the clearance δ, metres.
         reach_m: only object points this close to a vertex count, metres.
+        footprint_m: only pairs whose offset along the surface (off the normal line) is at most this
+            count, metres: a vertex beside a panel's edge has its nearest point on the edge, behind
+            whose plane it may lie without being inside. None: every pair within reach.
     """
     import torch
     from scipy.spatial import cKDTree
@@ -378,7 +382,11 @@ def signed_collision_loss(
         return vertices.sum() * 0.0
     t_idx, v_idx, q_idx = (torch.as_tensor(np.concatenate(a)) for a in (frames, kept, nearest))
     offset = vertices[t_idx, v_idx] - object_points[t_idx, q_idx]
-    signed = (offset * object_normals[t_idx, q_idx]).sum(dim=-1)
+    normal = object_normals[t_idx, q_idx]
+    signed = (offset * normal).sum(dim=-1)
+    if footprint_m is not None:  # only vertices over the point's own patch of surface (not beside an edge)
+        tangential = (offset - signed[:, None] * normal).detach().norm(dim=-1)
+        signed = signed[tangential <= footprint_m]
     return torch.clamp(delta_m - signed, min=0.0).sum()
 
 
@@ -418,13 +426,18 @@ class Stage2Config:
     eta_root: float = field(default=1.0, metadata={"help": "η: prior weight of the root parameters"})
     collision_delta_m: float = field(default=0.01, metadata={"help": "δ of the collision hinge, metres"})
     collision_signed: bool = field(
-        default=True,
+        default=False,
         metadata={"help": "L_c on the side of the surface (normals; all object parts) instead of the paper's "
                   "unsigned hinge on moving-part points"},
     )  # fmt: skip
     collision_reach_m: float = field(
         default=0.03, metadata={"help": "signed L_c: object points within this of a vertex count, metres"}
     )
+    collision_footprint_m: float = field(
+        default=0.015,
+        metadata={"help": "signed L_c: a pair counts only within this of the point's normal line, metres "
+                  "(0: no limit)"},
+    )  # fmt: skip
     collision_clearance_m: float = field(
         default=0.0,
         metadata={"help": "signed L_c: vertices closer than this in front of the surface count too, metres"},
@@ -613,7 +626,8 @@ def human_window_loss(
         hands = vertices[:, tensors.hands]
         if config.collision_signed and object_normals is not None:
             collision = signed_collision_loss(
-                hands, object_points, object_normals, config.collision_clearance_m, config.collision_reach_m
+                hands, object_points, object_normals, config.collision_clearance_m, config.collision_reach_m,
+                config.collision_footprint_m if config.collision_footprint_m > 0 else None,
             )
         else:
             collision = collision_loss(hands, object_points, config.collision_delta_m)
