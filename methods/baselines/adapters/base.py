@@ -238,6 +238,18 @@ def rigid_object_motion(sample: Sample, canonical2world: np.ndarray) -> ObjectMo
     return ObjectMotion(canonical2world[None], np.zeros(n_points, dtype=np.int64), (None,))
 
 
+def moving_part_labels(folder: Path, sample: Sample, gt_part: int) -> tuple[np.ndarray, str]:
+    """The moved part's canonical points: ``folder/part_labels.npy`` when present, else GT part ``gt_part``.
+
+    Returns:
+        (P,) int labels (0 base, 1 moving) and where they came from (for the result's diagnostics).
+    """
+    labels_file = folder / "part_labels.npy"
+    if labels_file.is_file():
+        return part_labels_from_file(labels_file, sample), "part_labels.npy"
+    return gt_moving_part_labels(sample, gt_part, str(folder)), f"ground truth part {gt_part}"
+
+
 def gt_moving_part_labels(sample: Sample, gt_part: int, source: str) -> np.ndarray:
     """(P,) labels 1 on the canonical points of GT part ``gt_part``, 0 elsewhere.
 

@@ -40,9 +40,8 @@ from arthoi_bench.methods.baselines.adapters.base import (
     camera2world,
     check_frames,
     field_array,
-    gt_moving_part_labels,
     make_result,
-    part_labels_from_file,
+    moving_part_labels,
     unit_rows,
 )
 
@@ -128,12 +127,7 @@ def read_d3d_hoi(folder: Path, sample: Sample, config: D3DHOIConfig) -> HOIResul
     n_frames = sample.n_frames
     joint = NativeJoint(joint_type, np.tile(axis_world, (n_frames, 1)), np.tile(pivot_world, (n_frames, 1)),
                         states)  # fmt: skip
-    labels_file = folder / "part_labels.npy"
-    if labels_file.is_file():
-        labels, labels_source = part_labels_from_file(labels_file, sample), "part_labels.npy"
-    else:
-        labels = gt_moving_part_labels(sample, config.gt_part, str(folder))
-        labels_source = f"ground truth part {config.gt_part}"
+    labels, labels_source = moving_part_labels(folder, sample, config.gt_part)
     return make_result(
         sample, NAME, articulated_motion(labels, joint), None,
         {"labels_source": labels_source, "obj_dim_m": (dims.reshape(3) * CM).tolist()},

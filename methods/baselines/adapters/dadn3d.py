@@ -38,9 +38,8 @@ from arthoi_bench.methods.baselines.adapters.base import (
     articulated_motion,
     camera2world,
     check_frames,
-    gt_moving_part_labels,
     make_result,
-    part_labels_from_file,
+    moving_part_labels,
     unit_rows,
 )
 
@@ -89,12 +88,7 @@ def read_3dadn(folder: Path, sample: Sample, config: DADNConfig) -> HOIResult:
     joint = NativeJoint(
         joint_type, axis_cam @ cam2world[:3, :3].T, apply_transform(cam2world, pivot_cam), states
     )
-    labels_file = folder / "part_labels.npy"
-    if labels_file.is_file():
-        labels, labels_source = part_labels_from_file(labels_file, sample), "part_labels.npy"
-    else:
-        labels = gt_moving_part_labels(sample, config.gt_part, str(folder))
-        labels_source = f"ground truth part {config.gt_part}"
+    labels, labels_source = moving_part_labels(folder, sample, config.gt_part)
     return make_result(
         sample, NAME, articulated_motion(labels, joint), None, {"labels_source": labels_source}
     )
