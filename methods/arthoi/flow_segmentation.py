@@ -588,6 +588,53 @@ def unchanged_pixels(
 
 
 # ------------------------------------------------------------------------------ 8c. motion groups
+def pnp_ransac(
+    points_cam: np.ndarray, dst: np.ndarray, K: np.ndarray, inlier_px: float, seed: int
+) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray]:
+    """One rigid pose of 3D points seen at 2D positions: OpenCV's EPnP in RANSAC (1000 iterations, seeded).
+
+    Args:
+        points_cam: (N, 3) points in the camera frame at frame 0, metres.
+        dst: (N, 2) their pixels in the target frame.
+        K: (3, 3) intrinsics.
+        inlier_px: inlier reprojection distance, pixels.
+        seed: OpenCV's RNG seed.
+
+    Returns:
+        ``((rvec, tvec), inliers (N,) bool)``, or ``(None, all False)`` with fewer than 6 points or no pose.
+    """
+    import cv2
+
+    none = np.zeros(len(points_cam), dtype=bool)
+    if len(points_cam) < 6:
+        return None, none
+    cv2.setRNGSeed(int(seed))
+    ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+        points_cam, dst, K, None, iterationsCount=1000, reprojectionError=inlier_px, confidence=0.999,
+        flags=cv2.SOLVEPNP_EPNP,
+    )  # fmt: skip
+    if not ok or inliers is None:
+        return None, none
+    mask = none.copy()
+    mask[inliers.reshape(-1)] = True
+    return (rvec, tvec), mask
+
+
+def pnp_refit(
+    points_cam: np.ndarray, dst: np.ndarray, K: np.ndarray, pose: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``pose`` refined on the given points by iterative PnP from it (unchanged with fewer than 6 points)."""
+    import cv2
+
+    if len(points_cam) < 6:
+        return pose
+    ok, rvec, tvec = cv2.solvePnP(
+        points_cam, dst, K, None, pose[0].copy(), pose[1].copy(), useExtrinsicGuess=True,
+        flags=cv2.SOLVEPNP_ITERATIVE,
+    )  # fmt: skip
+    return (rvec, tvec) if ok else pose
+
+
 def motion_groups(
     points_cam: np.ndarray,
     dst: np.ndarray,
@@ -648,28 +695,10 @@ def motion_groups(
     Pose = tuple[np.ndarray, np.ndarray]
 
     def fit(indices: np.ndarray) -> tuple[Pose | None, np.ndarray]:
-        none = np.zeros(len(indices), dtype=bool)
-        if len(indices) < 6:
-            return None, none
-        cv2.setRNGSeed(int(seed))
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            points_cam[indices], dst[indices], K, None, iterationsCount=1000, reprojectionError=inlier_px,
-            confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
-        )  # fmt: skip
-        if not ok or inliers is None:
-            return None, none
-        mask = none.copy()
-        mask[inliers.reshape(-1)] = True
-        return (rvec, tvec), mask
+        return pnp_ransac(points_cam[indices], dst[indices], K, inlier_px, seed)
 
     def refit(pose: Pose, members: np.ndarray) -> Pose:
-        if len(members) < 6:
-            return pose
-        ok, rvec, tvec = cv2.solvePnP(
-            points_cam[members], dst[members], K, None, pose[0].copy(), pose[1].copy(),
-            useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE,
-        )  # fmt: skip
-        return (rvec, tvec) if ok else pose
+        return pnp_refit(points_cam[members], dst[members], K, pose)
 
     def residuals(pose: Pose) -> np.ndarray:
         projected, _ = cv2.projectPoints(points_cam, pose[0], pose[1], K, None)
@@ -784,20 +813,11 @@ def moves_as_one_body(
     if int(dynamic.sum()) < max(min_tracks, 6):
         return False
     K = np.asarray(K, dtype=np.float64)
-    cv2.setRNGSeed(int(seed))
-    ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-        points_cam[dynamic], dst[dynamic], K, None, iterationsCount=1000, reprojectionError=inlier_px,
-        confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
-    )  # fmt: skip
-    if not ok or inliers is None or len(inliers) < 6:
+    pose, inliers = pnp_ransac(points_cam[dynamic], dst[dynamic], K, inlier_px, seed)
+    if pose is None or inliers.sum() < 6:
         return False
-    members = np.flatnonzero(dynamic)[inliers.reshape(-1)]
-    ok, rvec, tvec = cv2.solvePnP(
-        points_cam[members], dst[members], K, None, rvec, tvec, useExtrinsicGuess=True,
-        flags=cv2.SOLVEPNP_ITERATIVE,
-    )  # fmt: skip
-    if not ok:
-        return False
+    members = np.flatnonzero(dynamic)[inliers]
+    rvec, tvec = pnp_refit(points_cam[members], dst[members], K, pose)
     projected, _ = cv2.projectPoints(points_cam, rvec, tvec, K, None)
     predicted = np.linalg.norm(projected.reshape(-1, 2) - dst, axis=1) <= inlier_px
     if float(predicted[dynamic].mean()) < min_fraction:
