@@ -222,7 +222,12 @@ def test_center_and_multi_windows_pick_the_documented_frames(tiny_model):
     assert multi.params["frame_indices"] == windows and multi.values["n_windows"] == 3
     per_window = prompt_probabilities(video[np.array(windows)], multi.params["candidates"], tiny_model)
     assert multi.values["xclip"] == pytest.approx(per_window[:, -1].mean(), abs=1e-12)
-    assert center.values["xclip"] == pytest.approx(per_window[1, -1], abs=1e-12)
+    # The centre window alone is the multi run's second window; scored in a batch of one instead of
+    # three, float32 matmuls may round differently (seen: 1.7e-6 relative on a CI machine).
+    assert center.values["xclip"] == pytest.approx(per_window[1, -1], rel=1e-5)
+    others = np.delete(per_window[:, -1], 1)
+    own_gap = abs(per_window[1, -1] - center.values["xclip"])
+    assert np.abs(others - center.values["xclip"]).min() > 10 * own_gap  # not the other windows' score
 
 
 # ------------------------------------------------------------------------------------ candidates
