@@ -180,6 +180,38 @@ def test_numba_matches_reference_float64() -> None:
         torch.testing.assert_close(fast_grad, ref_grad, atol=1e-9, rtol=1e-9)
 
 
+def test_numba_matches_reference_on_thin_tilted_gaussians() -> None:
+    """Needle-like Gaussians at many angles, over many 4-px tiles: the numba kernels walk exp(power) from
+    one row's span start to the next by running products (spans shifting left and right by several
+    pixels per row); values and gradients must still be the reference's."""
+    width, height = 48, 40
+    n = 24
+    gen = torch.Generator().manual_seed(3)
+    angles = torch.linspace(0, math.pi, n + 1, dtype=torch.float64)[:-1]
+    means = torch.stack([torch.rand(n, generator=gen, dtype=torch.float64) * 1.2 - 0.6,
+                         torch.rand(n, generator=gen, dtype=torch.float64) * 0.9 - 0.45,
+                         torch.full((n,), 3.0, dtype=torch.float64)], dim=-1)
+    # A rotation about the optical axis sets the needle's direction in the image.
+    quats = torch.stack([torch.cos(angles / 2), torch.zeros(n, dtype=torch.float64),
+                         torch.zeros(n, dtype=torch.float64), torch.sin(angles / 2)], dim=-1)
+    scales = torch.tensor([[0.25, 0.004, 0.004]], dtype=torch.float64).repeat(n, 1)  # ~12 px by the dilation
+    opacities = torch.rand(n, generator=gen, dtype=torch.float64) * 0.5 + 0.45
+    colors = torch.rand(n, 3, generator=gen, dtype=torch.float64)
+    params = [t.requires_grad_() for t in (means, quats, scales, opacities, colors)]
+    K = pinhole(50.0, width, height)
+    results = {}
+    for backend in CPU_BACKENDS:
+        out = rasterize(*params, EYE, K, width, height, background=torch.tensor([0.3, 0.1, 0.2],
+                        dtype=torch.float64), backend=backend, tile_size=4)
+        results[backend] = (out, torch.autograd.grad(weighted_loss(out, torch.float64), params))
+    (ref, ref_grads), (fast, fast_grads) = results["torch"], results["numba"]
+    assert (ref.alpha > 0.5).sum() > 100  # the needles do cover the image
+    for name in ("rgb", "alpha", "depth"):
+        torch.testing.assert_close(getattr(fast, name), getattr(ref, name), atol=1e-10, rtol=1e-10)
+    for fast_grad, ref_grad in zip(fast_grads, ref_grads, strict=True):
+        torch.testing.assert_close(fast_grad, ref_grad, atol=1e-9, rtol=1e-9)
+
+
 def test_numba_matches_reference_float32() -> None:
     """float32: both sides round differently (eps 6e-8) over ~100 composited terms per pixel.
 

@@ -10,7 +10,10 @@
   footprint box touches, so every tile's list is depth sorted;
 * *forward*: one parallel task per tile; each pixel composites its tile's list front to back
   (3DGS rules: α clamp 0.99, skip α < 1/255, stop before T < 1e-4) and remembers where it stopped; per
-  row only the columns where α can reach 1/255 are visited;
+  row only the columns where α can reach 1/255 are visited, and exp(power) is a running product along
+  the row and from one row's first column to the next (:func:`_span_start`, :func:`_next_span_start`:
+  a few multiplications per pixel instead of an exp); each tile is its own compiled function, which
+  numba optimises better than the body of a ``prange`` loop;
 * *backward*: each pixel walks its list back to front from where it stopped, recovering
   ``T_i = T_{i+1} / (1 - α_i)``, and writes dL/d(features, opacity, mean2d, conic) into a slot per
   (tile, Gaussian) entry, so parallel tiles never write to the same memory; the slots are then summed
@@ -80,7 +83,7 @@ def _pixel_box(mean2d: np.ndarray, extent: np.ndarray, g: int, col0: int, col1: 
     return c0, c1, r0, r1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _row_span(mx: float, a: float, b: float, c: float, thr: float, dy: float, c0: int, c1: int
               ) -> tuple[int, int]:
     """Columns of one row (clipped to [c0, c1]) where ``power ≥ thr``, widened to whole pixels.
@@ -96,7 +99,126 @@ def _row_span(mx: float, a: float, b: float, c: float, thr: float, dy: float, c0
     return (c0 if lo < c0 else int(lo)), (c1 if hi > c1 else int(hi))
 
 
-@numba.njit(cache=True, parallel=True, fastmath=False)
+@numba.njit(cache=True, inline="always")
+def _span_start(mx: float, a: float, b: float, c: float, dy: float, col: int) -> tuple[float, float, float]:
+    """exp(power) at ``(col, row)`` and the factors that take it one column right and one row down.
+
+    ``power = -(a dx² + c dy²)/2 - b dx dy``, so ``power(dx + 1) - power(dx) = -(a dx + a/2 + b dy)``: that
+    difference changes by ``-a`` per column and by ``-b`` per row, and the row-down difference
+    ``-(c dy + c/2 + b dx)`` by ``-c`` per row and ``-b`` per column. Along a span and from one span's start
+    to the next exp(power) is therefore a running product (two or three multiplications per step instead
+    of an exp); see :func:`_next_span_start`.
+    """
+    dx = col - mx
+    return (np.exp(-0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy), np.exp(-(a * dx + 0.5 * a + b * dy)),
+            np.exp(-(c * dy + 0.5 * c + b * dx)))
+
+
+@numba.njit(cache=True, inline="always")
+def _next_span_start(gauss: float, right: float, down: float, col: int, span0: int, step_a: float,
+                     step_b: float, step_c: float, mx: float, a: float, b: float, c: float, dy: float
+                     ) -> tuple[float, float, float]:
+    """The :func:`_span_start` values at ``(span0, row)`` from those at ``(col, row - 1)``.
+
+    One row down, then along the row to ``span0``. A Gaussian's non-empty rows within a tile are
+    contiguous (an ellipse cut by a slab is convex) and one step changes power by a bounded amount (the
+    dilation bounds the conic), so the products neither under- nor overflow; they are recomputed
+    directly if they ever come close. The forward and backward kernels call the same functions in the
+    same order, hence take the same include/skip decisions; the products agree with a direct exp to
+    about 1e-14 relative.
+    """
+    gauss *= down
+    right *= step_b
+    down *= step_c
+    while col < span0:
+        gauss *= right
+        right *= step_a
+        down *= step_b
+        col += 1
+    while col > span0:
+        right /= step_a
+        gauss /= right
+        down /= step_b
+        col -= 1
+    if not 1e-200 < gauss < 1e200:
+        return _span_start(mx, a, b, c, dy, span0)
+    return gauss, right, down
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _forward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, conic: np.ndarray,
+                  opacities: np.ndarray, features: np.ndarray, extent: np.ndarray, width: int, height: int,
+                  tile_size: int, tiles_x: int, out_acc: np.ndarray, out_t: np.ndarray, out_last: np.ndarray
+                  ) -> None:
+    """:func:`forward_kernel` for one tile (its own function: numba optimises a ``prange`` body less)."""
+    n_channels = features.shape[1]
+    col0, row0 = (tile % tiles_x) * tile_size, (tile // tiles_x) * tile_size
+    col1, row1 = min(col0 + tile_size, width) - 1, min(row0 + tile_size, height) - 1
+    tile_w = col1 - col0 + 1
+    n_pixels = tile_w * (row1 - row0 + 1)
+    start, end = offsets[tile], offsets[tile + 1]
+    transmittance = np.ones(n_pixels)
+    acc = np.zeros((n_pixels, n_channels))
+    last = np.full(n_pixels, start)
+    done = np.zeros(n_pixels, dtype=np.bool_)
+    n_done = 0
+    for k in range(start, end):
+        g = ids[k]
+        c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
+        mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
+        opacity = opacities[g]
+        thr = np.log(ALPHA_MIN / opacity) - 1e-6
+        step_a, step_b, step_c = np.exp(-a), np.exp(-b), np.exp(-c)
+        start_col = -1  # column of the last span start; -1: none yet (or an empty row since)
+        start_gauss = start_right = start_down = 0.0
+        for row in range(r0, r1 + 1):
+            dy = row - my
+            span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
+            if span0 > span1:
+                start_col = -1
+                continue
+            if start_col < 0:
+                start_gauss, start_right, start_down = _span_start(mx, a, b, c, dy, span0)
+            else:
+                start_gauss, start_right, start_down = _next_span_start(
+                    start_gauss, start_right, start_down, start_col, span0, step_a, step_b, step_c, mx, a, b,
+                    c, dy)
+            start_col = span0
+            gauss, ratio = start_gauss, start_right
+            base = (row - row0) * tile_w - col0
+            for col in range(span0, span1 + 1):
+                here = min(gauss, 1.0)  # exp(power) at this pixel (power ≤ 0: the conic is PD)
+                gauss *= ratio
+                ratio *= step_a
+                p = base + col
+                if done[p]:
+                    continue
+                alpha = min(ALPHA_MAX, opacity * here)
+                if alpha < ALPHA_MIN:
+                    continue
+                t_here = transmittance[p]
+                next_t = t_here * (1 - alpha)
+                if next_t < T_MIN:
+                    done[p] = True
+                    n_done += 1
+                    continue
+                weight = alpha * t_here
+                for ch in range(n_channels):
+                    acc[p, ch] += weight * features[g, ch]
+                transmittance[p] = next_t
+                last[p] = k + 1
+        if n_done == n_pixels:
+            break
+    for row in range(row0, row1 + 1):
+        for col in range(col0, col1 + 1):
+            p = (row - row0) * tile_w + (col - col0)
+            for ch in range(n_channels):
+                out_acc[row, col, ch] = acc[p, ch]
+            out_t[row, col] = transmittance[p]
+            out_last[row, col] = last[p]
+
+
+@numba.njit(cache=True, parallel=True)
 def forward_kernel(offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, conic: np.ndarray,
                    opacities: np.ndarray, features: np.ndarray, extent: np.ndarray, width: int, height: int,
                    tile_size: int, out_acc: np.ndarray, out_t: np.ndarray, out_last: np.ndarray) -> None:
@@ -108,60 +230,110 @@ def forward_kernel(offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, con
     """
     tiles_x = (width + tile_size - 1) // tile_size
     n_tiles = tiles_x * ((height + tile_size - 1) // tile_size)
-    n_channels = features.shape[1]
     for tile in numba.prange(n_tiles):
-        col0, row0 = (tile % tiles_x) * tile_size, (tile // tiles_x) * tile_size
-        col1, row1 = min(col0 + tile_size, width) - 1, min(row0 + tile_size, height) - 1
-        tile_w = col1 - col0 + 1
-        n_pixels = tile_w * (row1 - row0 + 1)
-        start, end = offsets[tile], offsets[tile + 1]
-        transmittance = np.ones(n_pixels)
-        acc = np.zeros((n_pixels, n_channels))
-        last = np.full(n_pixels, start)
-        done = np.zeros(n_pixels, dtype=np.bool_)
-        n_done = 0
-        for k in range(start, end):
-            g = ids[k]
-            c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
-            mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
-            opacity = opacities[g]
-            thr = np.log(ALPHA_MIN / opacity) - 1e-6
-            for row in range(r0, r1 + 1):
-                dy = row - my
-                span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
-                for col in range(span0, span1 + 1):
-                    p = (row - row0) * tile_w + (col - col0)
-                    if done[p]:
-                        continue
-                    dx = col - mx
-                    power = -0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy
-                    if power > 0:
-                        continue
-                    alpha = min(ALPHA_MAX, opacity * np.exp(power))
-                    if alpha < ALPHA_MIN:
-                        continue
-                    next_t = transmittance[p] * (1 - alpha)
-                    if next_t < T_MIN:
-                        done[p] = True
-                        n_done += 1
-                        continue
-                    weight = alpha * transmittance[p]
-                    for ch in range(n_channels):
-                        acc[p, ch] += weight * features[g, ch]
-                    transmittance[p] = next_t
-                    last[p] = k + 1
-            if n_done == n_pixels:
-                break
-        for row in range(row0, row1 + 1):
-            for col in range(col0, col1 + 1):
-                p = (row - row0) * tile_w + (col - col0)
+        _forward_tile(tile, offsets, ids, mean2d, conic, opacities, features, extent, width, height,
+                      tile_size, tiles_x, out_acc, out_t, out_last)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _backward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, conic: np.ndarray,
+                   opacities: np.ndarray, features: np.ndarray, extent: np.ndarray, width: int, height: int,
+                   tile_size: int, tiles_x: int, final_t: np.ndarray, last: np.ndarray, grad_acc: np.ndarray,
+                   grad_t: np.ndarray, entry_grads: np.ndarray) -> None:
+    """:func:`backward_kernel` for one tile."""
+    n_channels = features.shape[1]
+    col0, row0 = (tile % tiles_x) * tile_size, (tile // tiles_x) * tile_size
+    col1, row1 = min(col0 + tile_size, width) - 1, min(row0 + tile_size, height) - 1
+    tile_w = col1 - col0 + 1
+    n_pixels = tile_w * (row1 - row0 + 1)
+    start = offsets[tile]
+    transmittance = np.empty(n_pixels)  # T_{i+1} while walking back, starts at T_final
+    behind = np.zeros((n_pixels, n_channels))  # Σ_{j>i} f_j α_j T_j
+    # Tile-local copies, pixel-major: dL/d(acc), dL/dT_final · T_final and the list end of each pixel.
+    pixel_grad = np.empty((n_pixels, n_channels))
+    pixel_grad_t = np.empty(n_pixels)
+    pixel_last = np.empty(n_pixels, dtype=np.int64)
+    end = start
+    for row in range(row0, row1 + 1):
+        for col in range(col0, col1 + 1):
+            p = (row - row0) * tile_w + (col - col0)
+            transmittance[p] = final_t[row, col]
+            pixel_grad_t[p] = grad_t[row, col] * final_t[row, col]
+            pixel_last[p] = last[row, col]
+            for ch in range(n_channels):
+                pixel_grad[p, ch] = grad_acc[row, col, ch]
+            end = max(end, last[row, col])
+    grad = np.empty(n_channels + 6)
+    for k in range(end - 1, start - 1, -1):
+        g = ids[k]
+        c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
+        mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
+        opacity = opacities[g]
+        thr = np.log(ALPHA_MIN / opacity) - 1e-6
+        grad[:] = 0
+        g_op = s_x = s_y = s_xx = s_xy = s_yy = 0.0  # Σ dL/dα·gauss and d_power-weighted moments
+        step_a, step_b, step_c = np.exp(-a), np.exp(-b), np.exp(-c)
+        start_col = -1  # as in _forward_tile
+        start_gauss = start_right = start_down = 0.0
+        for row in range(r0, r1 + 1):
+            dy = row - my
+            span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
+            if span0 > span1:
+                start_col = -1
+                continue
+            if start_col < 0:
+                start_gauss, start_right, start_down = _span_start(mx, a, b, c, dy, span0)
+            else:
+                start_gauss, start_right, start_down = _next_span_start(
+                    start_gauss, start_right, start_down, start_col, span0, step_a, step_b, step_c, mx, a, b,
+                    c, dy)
+            start_col = span0
+            next_gauss, ratio = start_gauss, start_right
+            base = (row - row0) * tile_w - col0
+            for col in range(span0, span1 + 1):
+                gauss = min(next_gauss, 1.0)  # exp(power) at this pixel, as the forward kernel computed it
+                next_gauss *= ratio
+                ratio *= step_a
+                p = base + col
+                if k >= pixel_last[p]:
+                    continue
+                raw_alpha = opacity * gauss
+                alpha = min(ALPHA_MAX, raw_alpha)
+                if alpha < ALPHA_MIN:
+                    continue
+                inv = 1 / (1 - alpha)
+                t_before = transmittance[p] * inv  # T_i, recovered from T_{i+1}
+                weight = alpha * t_before
+                d_alpha = -pixel_grad_t[p] * inv
                 for ch in range(n_channels):
-                    out_acc[row, col, ch] = acc[p, ch]
-                out_t[row, col] = transmittance[p]
-                out_last[row, col] = last[p]
+                    g_c = pixel_grad[p, ch]
+                    f_c = features[g, ch]
+                    grad[ch] += g_c * weight
+                    d_alpha += g_c * (f_c * t_before - behind[p, ch] * inv)
+                    behind[p, ch] += f_c * weight
+                transmittance[p] = t_before
+                if raw_alpha > ALPHA_MAX:
+                    continue  # clamped: α no longer depends on opacity or position
+                g_op += d_alpha * gauss
+                d_power = d_alpha * raw_alpha
+                dx = col - mx
+                s_x += d_power * dx
+                s_y += d_power * dy
+                s_xx += d_power * dx * dx
+                s_xy += d_power * dx * dy
+                s_yy += d_power * dy * dy
+        # dx = col - u, so ∂power/∂u = a dx + b dy (and likewise for v); ∂power/∂a = -dx²/2, ...
+        grad[n_channels] = g_op
+        grad[n_channels + 1] = a * s_x + b * s_y
+        grad[n_channels + 2] = b * s_x + c * s_y
+        grad[n_channels + 3] = -0.5 * s_xx
+        grad[n_channels + 4] = -s_xy
+        grad[n_channels + 5] = -0.5 * s_yy
+        for j in range(n_channels + 6):
+            entry_grads[k, j] = grad[j]
 
 
-@numba.njit(cache=True, parallel=True, fastmath=False)
+@numba.njit(cache=True, parallel=True)
 def backward_kernel(offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, conic: np.ndarray,
                     opacities: np.ndarray, features: np.ndarray, extent: np.ndarray, width: int,
                     height: int, tile_size: int, final_t: np.ndarray, last: np.ndarray, grad_acc: np.ndarray,
@@ -173,75 +345,9 @@ def backward_kernel(offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, co
     """
     tiles_x = (width + tile_size - 1) // tile_size
     n_tiles = tiles_x * ((height + tile_size - 1) // tile_size)
-    n_channels = features.shape[1]
     for tile in numba.prange(n_tiles):
-        col0, row0 = (tile % tiles_x) * tile_size, (tile // tiles_x) * tile_size
-        col1, row1 = min(col0 + tile_size, width) - 1, min(row0 + tile_size, height) - 1
-        tile_w = col1 - col0 + 1
-        n_pixels = tile_w * (row1 - row0 + 1)
-        start = offsets[tile]
-        transmittance = np.empty(n_pixels)  # T_{i+1} while walking back, starts at T_final
-        behind = np.zeros((n_pixels, n_channels))  # Σ_{j>i} f_j α_j T_j
-        end = start
-        for row in range(row0, row1 + 1):
-            for col in range(col0, col1 + 1):
-                p = (row - row0) * tile_w + (col - col0)
-                transmittance[p] = final_t[row, col]
-                end = max(end, last[row, col])
-        grad = np.empty(n_channels + 6)
-        for k in range(end - 1, start - 1, -1):
-            g = ids[k]
-            c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
-            mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
-            opacity = opacities[g]
-            thr = np.log(ALPHA_MIN / opacity) - 1e-6
-            grad[:] = 0
-            g_op = s_x = s_y = s_xx = s_xy = s_yy = 0.0  # Σ dL/dα·gauss and d_power-weighted moments
-            for row in range(r0, r1 + 1):
-                dy = row - my
-                span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
-                for col in range(span0, span1 + 1):
-                    if k >= last[row, col]:
-                        continue
-                    p = (row - row0) * tile_w + (col - col0)
-                    dx = col - mx
-                    power = -0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy
-                    if power > 0:
-                        continue
-                    gauss = np.exp(power)
-                    raw_alpha = opacity * gauss
-                    alpha = min(ALPHA_MAX, raw_alpha)
-                    if alpha < ALPHA_MIN:
-                        continue
-                    inv = 1 / (1 - alpha)
-                    t_before = transmittance[p] * inv  # T_i, recovered from T_{i+1}
-                    weight = alpha * t_before
-                    d_alpha = -grad_t[row, col] * final_t[row, col] * inv
-                    for ch in range(n_channels):
-                        g_c = grad_acc[row, col, ch]
-                        f_c = features[g, ch]
-                        grad[ch] += g_c * weight
-                        d_alpha += g_c * (f_c * t_before - behind[p, ch] * inv)
-                        behind[p, ch] += f_c * weight
-                    transmittance[p] = t_before
-                    if raw_alpha > ALPHA_MAX:
-                        continue  # clamped: α no longer depends on opacity or position
-                    g_op += d_alpha * gauss
-                    d_power = d_alpha * opacity * gauss
-                    s_x += d_power * dx
-                    s_y += d_power * dy
-                    s_xx += d_power * dx * dx
-                    s_xy += d_power * dx * dy
-                    s_yy += d_power * dy * dy
-            # dx = col - u, so ∂power/∂u = a dx + b dy (and likewise for v); ∂power/∂a = -dx²/2, ...
-            grad[n_channels] = g_op
-            grad[n_channels + 1] = a * s_x + b * s_y
-            grad[n_channels + 2] = b * s_x + c * s_y
-            grad[n_channels + 3] = -0.5 * s_xx
-            grad[n_channels + 4] = -s_xy
-            grad[n_channels + 5] = -0.5 * s_yy
-            for j in range(n_channels + 6):
-                entry_grads[k, j] = grad[j]
+        _backward_tile(tile, offsets, ids, mean2d, conic, opacities, features, extent, width, height,
+                       tile_size, tiles_x, final_t, last, grad_acc, grad_t, entry_grads)
 
 
 @numba.njit(cache=True)
