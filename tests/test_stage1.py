@@ -427,6 +427,31 @@ def test_stage1_calls_refresh_after_every_frame_and_uses_its_tracks(door_scene) 
         run_stage1_parts_one(sample, cloud, is_dynamic, tracks, track_gaussians, config, refresh, weights)
 
 
+def test_stage1_anchor_targets_join_one_frame_only(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
+    calls: list[tuple[int, tuple[int, ...]]] = []
+
+    def anchor(t: int, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        calls.append((t, poses.shape))
+        if t != 3:
+            return None
+        # Many targets 6 px off at frame 3 only: they pull frame 3 away; later frames recover.
+        many = np.repeat(np.arange(len(track_gaussians)), 4)
+        return tracks[3][many] + np.array([6.0, 0.0]), np.asarray(track_gaussians)[many]
+
+    config = Stage1Config()
+    plain = run_stage1_parts_one(sample, cloud, is_dynamic, tracks, track_gaussians, config, None)
+    (anchored,) = run_stage1_parts(sample, cloud, is_dynamic.astype(int), tracks, track_gaussians, None,
+                                   config, anchor=anchor)
+    assert calls == [(t, (1, 4, 4)) for t in range(1, len(gt))]
+    np.testing.assert_allclose(anchored.part_transforms[:3], plain.part_transforms[:3])
+    pulled = geodesic_angle(anchored.part_transforms[3, :3, :3], plain.part_transforms[3, :3, :3])
+    assert np.degrees(pulled) > 1.0
+    assert _errors_deg(anchored.part_transforms[5:], gt[5:]).max() < 3.0  # no lasting effect
+
+
 def run_stage1_parts_one(sample, cloud, is_dynamic, tracks, gaussians, config, refresh, weights=None):  # noqa: ANN001, ANN201
     from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
 

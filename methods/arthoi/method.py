@@ -102,6 +102,13 @@ class StageOptions:
     track_refresh_stride: int = field(
         default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
     )
+    track_anchor: bool = field(
+        default=False,
+        metadata={
+            "help": "Stage I: per frame, L_tr targets from one Lucas-Kanade step from a render of the "
+            "warm start into the frame (no drift; beyond the paper)"
+        },
+    )
     occluder_aware: bool = field(
         default=True,
         metadata={
@@ -379,16 +386,31 @@ def run_stage1_logged(
             binding.tracks, binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
             fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
         )  # fmt: skip
+    anchor = None
+    if config.track_anchor and config.use_Ltr and binding.n_tracked:
+        from arthoi_bench.methods.arthoi.anchor_tracks import RenderAnchor
+        from arthoi_bench.methods.common.point_tracking import dilate_masks
+
+        human = sample.masks.human
+        occluders = None
+        if config.occluder_aware and human is not None:
+            occluders = dilate_masks(human, config.occluder_margin_px)
+        anchor = RenderAnchor(
+            sample.video, sample.masks.object, sample.camera.K, sample.camera.world2cam, cloud,
+            np.asarray(part_of_gaussian, dtype=np.int64), loss_tracker(config, 1), occluders,
+            n_points=config.n_track_points // 2, match_px=config.match_px, backend=config.backend,
+        )  # fmt: skip
     results = run_stage1_parts(
         sample, cloud, part_of_gaussian, binding.tracks if binding.n_tracked else None,
         binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
-        refresh=refresher,
+        refresh=refresher, anchor=anchor,
     )  # fmt: skip
     for _ in bar:  # close the bar
         pass
     for k, result in enumerate(results):
         result.timings["tracks_refreshed"] = 0 if refresher is None else int(refresher.n_refreshed[k])
         result.timings["tracks_added"] = 0 if refresher is None else int(refresher.n_added[k])
+        result.timings["anchor_targets"] = 0 if anchor is None else int(anchor.n_targets.sum())
     return results
 
 

@@ -689,6 +689,7 @@ def run_stage1_parts(
     progress: Callable[[int, int, float], None] | None = None,
     track_weights: np.ndarray | None = None,
     refresh: Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray] | None] | None = None,
+    anchor: Callable[[int, np.ndarray], tuple[np.ndarray, np.ndarray] | None] | None = None,
 ) -> list[Stage1Result]:
     """Stage I for K ≥ 1 moving parts (beyond the paper, whose T^d(t) is one part).
 
@@ -711,6 +712,10 @@ def run_stage1_parts(
         refresh: called as ``refresh(t, poses)`` after frame t with the (K, 4, 4) poses at t; it may
             return new ``(tracks, track_gaussians)`` (more tracks, e.g. :class:`TrackRefresher`) used from
             frame t + 1 on. Not with ``track_weights``.
+        anchor: called as ``anchor(t, poses)`` before frame t with the (K, 4, 4) warm-start poses; it may
+            return extra ``(targets (M', 2), gaussians (M',))`` that join frame t's tracks for that frame
+            only (e.g. :class:`~arthoi_bench.methods.arthoi.anchor_tracks.RenderAnchor`). Needs ``tracks``;
+            not with ``track_weights``.
 
     Returns:
         K :class:`Stage1Result`, part 1 first.
@@ -718,8 +723,8 @@ def run_stage1_parts(
     from arthoi_bench.render.gaussians import transform_gaussians
 
     config = config or Stage1Config()
-    if refresh is not None and track_weights is not None:
-        raise ValueError("run_stage1_parts: refresh adds tracks, which track_weights cannot weigh")
+    if (refresh is not None or anchor is not None) and track_weights is not None:
+        raise ValueError("run_stage1_parts: refresh/anchor add tracks, which track_weights cannot weigh")
     tensors = cloud if isinstance(cloud, CloudTensors) else CloudTensors.from_cloud(cloud)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     n_parts = int(part.max()) if len(part) else 0
@@ -748,6 +753,13 @@ def run_stage1_parts(
     for t in range(1, n_frames):
         tic = time.perf_counter()
         current = [warm_start(p[-1], p[-2] if len(p) >= 2 else None) for p in poses]
+        frame_tracks = None if tracks is None else tracks[t]
+        frame_gaussians = track_gaussians
+        if anchor is not None and tracks is not None and track_gaussians is not None:
+            extra = anchor(t, torch.stack(current).numpy())
+            if extra is not None:
+                frame_tracks = np.concatenate([frame_tracks, extra[0]])
+                frame_gaussians = np.concatenate([np.asarray(track_gaussians), extra[1]])
         for k in range(n_parts):
             means, quats = tensors.means, tensors.quats
             for j in range(n_parts):  # the other moving parts where they are now
@@ -757,7 +769,7 @@ def run_stage1_parts(
             start = time.perf_counter()
             pose, history = optimise_frame(
                 t, view, masks[k], sample.video[t], sample.masks.object[t],
-                None if tracks is None else tracks[t], track_gaussians, pairs_of[k], poses[k][-1],
+                frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1],
                 poses[k][-2] if len(poses[k]) >= 2 else None, sample.camera, config, track_weights, gains[k],
                 None if occluders is None else occluders[t],
             )  # fmt: skip
