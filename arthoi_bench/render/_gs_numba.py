@@ -145,6 +145,28 @@ def _next_span_start(gauss: float, right: float, down: float, col: int, span0: i
     return gauss, right, down
 
 
+@numba.njit(cache=True, inline="always")
+def _span_and_start(mx: float, my: float, a: float, b: float, c: float, thr: float, row: int, c0: int,
+                    c1: int, prev_col: int, gauss: float, right: float, down: float, step_a: float,
+                    step_b: float, step_c: float) -> tuple[int, int, float, float, float]:
+    """Row ``row``'s span (:func:`_row_span`) and the :func:`_span_start` values at its first column.
+
+    ``prev_col`` is the previous row's span start (−1: none, or an empty row since) and ``gauss``,
+    ``right``, ``down`` its values; they are carried over by :func:`_next_span_start`. Returns ``(span0,
+    span1, gauss, right, down)``; an empty span has ``span0 > span1`` and leaves the values unchanged.
+    """
+    dy = row - my
+    span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
+    if span0 > span1:
+        return span0, span1, gauss, right, down
+    if prev_col < 0:
+        gauss, right, down = _span_start(mx, a, b, c, dy, span0)
+    else:
+        gauss, right, down = _next_span_start(gauss, right, down, prev_col, span0, step_a, step_b, step_c, mx,
+                                              a, b, c, dy)
+    return span0, span1, gauss, right, down
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _forward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.ndarray, conic: np.ndarray,
                   opacities: np.ndarray, features: np.ndarray, extent: np.ndarray, width: int, height: int,
@@ -172,17 +194,12 @@ def _forward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.nd
         start_col = -1  # column of the last span start; -1: none yet (or an empty row since)
         start_gauss = start_right = start_down = 0.0
         for row in range(r0, r1 + 1):
-            dy = row - my
-            span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
+            span0, span1, start_gauss, start_right, start_down = _span_and_start(
+                mx, my, a, b, c, thr, row, c0, c1, start_col, start_gauss, start_right, start_down, step_a,
+                step_b, step_c)
             if span0 > span1:
                 start_col = -1
                 continue
-            if start_col < 0:
-                start_gauss, start_right, start_down = _span_start(mx, a, b, c, dy, span0)
-            else:
-                start_gauss, start_right, start_down = _next_span_start(
-                    start_gauss, start_right, start_down, start_col, span0, step_a, step_b, step_c, mx, a, b,
-                    c, dy)
             start_col = span0
             gauss, ratio = start_gauss, start_right
             base = (row - row0) * tile_w - col0
@@ -276,18 +293,14 @@ def _backward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.n
         start_col = -1  # as in _forward_tile
         start_gauss = start_right = start_down = 0.0
         for row in range(r0, r1 + 1):
-            dy = row - my
-            span0, span1 = _row_span(mx, a, b, c, thr, dy, c0, c1)
+            span0, span1, start_gauss, start_right, start_down = _span_and_start(
+                mx, my, a, b, c, thr, row, c0, c1, start_col, start_gauss, start_right, start_down, step_a,
+                step_b, step_c)
             if span0 > span1:
                 start_col = -1
                 continue
-            if start_col < 0:
-                start_gauss, start_right, start_down = _span_start(mx, a, b, c, dy, span0)
-            else:
-                start_gauss, start_right, start_down = _next_span_start(
-                    start_gauss, start_right, start_down, start_col, span0, step_a, step_b, step_c, mx, a, b,
-                    c, dy)
             start_col = span0
+            dy = row - my
             next_gauss, ratio = start_gauss, start_right
             base = (row - row0) * tile_w - col0
             for col in range(span0, span1 + 1):
