@@ -103,7 +103,7 @@ class StageOptions:
         default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
     )
     track_anchor: bool = field(
-        default=False,
+        default=True,
         metadata={
             "help": "Stage I: per frame, L_tr targets from one Lucas-Kanade step from a render of the "
             "warm start into the frame (no drift; beyond the paper)"
