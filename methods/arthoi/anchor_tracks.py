@@ -59,16 +59,11 @@ def render_composite(
     """
     import torch
 
-    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
-
-    def f32(array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.array(array, dtype=np.float32))  # a copy: inputs may be read-only views
+    from arthoi_bench.methods.arthoi.track_refresh import f32, posed_gaussians
+    from arthoi_bench.render.gaussians import rasterize
 
     height, width = frame.shape[:2]
-    part = np.asarray(part_of_gaussian, dtype=np.int64)
-    means, quats = f32(cloud.means), f32(cloud.quats)
-    for k, pose in enumerate(np.asarray(poses), start=1):
-        means, quats = transform_gaussians(means, quats, f32(pose), torch.as_tensor(part == k))
+    means, quats = posed_gaussians(cloud, part_of_gaussian, poses)
     with torch.no_grad():
         out = rasterize(
             means, quats, f32(cloud.scales), f32(cloud.opacities), f32(cloud.colors), f32(world2cam),

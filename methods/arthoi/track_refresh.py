@@ -43,9 +43,11 @@ from arthoi_bench.methods.arthoi.object_gaussians import posed_means
 from arthoi_bench.methods.common.point_tracking import PointTracker, sample_track_points
 
 if TYPE_CHECKING:
+    import torch
+
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
-__all__ = ["PartCoverage", "TrackRefresher", "part_coverage", "seed_tracks"]
+__all__ = ["PartCoverage", "TrackRefresher", "part_coverage", "posed_gaussians", "seed_tracks"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,28 @@ class PartCoverage:
 
     part_weight: np.ndarray
     gaussian_weight: np.ndarray
+
+
+def f32(array: np.ndarray) -> torch.Tensor:
+    """A float32 torch copy of ``array`` (a copy: inputs may be read-only views)."""
+    import torch
+
+    return torch.as_tensor(np.array(array, dtype=np.float32))
+
+
+def posed_gaussians(
+    cloud: GaussianCloud, part_of_gaussian: np.ndarray, poses: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """float32 centres (N, 3) and wxyz orientations (N, 4) with part k moved by ``poses[k − 1]``."""
+    import torch
+
+    from arthoi_bench.render.gaussians import transform_gaussians
+
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    means, quats = f32(cloud.means), f32(cloud.quats)
+    for k, pose in enumerate(np.asarray(poses), start=1):
+        means, quats = transform_gaussians(means, quats, f32(pose), torch.as_tensor(part == k))
+    return means, quats
 
 
 def part_coverage(
@@ -97,16 +121,11 @@ def part_coverage(
     """
     import torch
 
-    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
-
-    def f32(array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.array(array, dtype=np.float32))  # a copy: inputs may be read-only views
+    from arthoi_bench.render.gaussians import rasterize
 
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     n_labels = int(part.max()) + 1 if len(part) else 1
-    means, quats = f32(cloud.means), f32(cloud.quats)
-    for k, pose in enumerate(np.asarray(poses), start=1):
-        means, quats = transform_gaussians(means, quats, f32(pose), torch.as_tensor(part == k))
+    means, quats = posed_gaussians(cloud, part, poses)
     part_weight = np.zeros((n_labels, height, width))
     gaussian_weight = np.zeros(len(part))
     for first in range(0, n_labels, 3):  # three labels per render (RGB)
