@@ -146,6 +146,16 @@ def _next_span_start(gauss: float, right: float, down: float, col: int, span0: i
 
 
 @numba.njit(cache=True, inline="always")
+def _entry_constants(a: float, b: float, c: float, opacity: float) -> tuple[float, float, float, float]:
+    """Constants of one (tile, Gaussian) entry: ``(thr, exp(-a), exp(-b), exp(-c))``.
+
+    ``thr`` is the power below which α < 1/255 (less a margin, :func:`_row_span`); the exps are the
+    running-product factors of :func:`_span_start` / :func:`_next_span_start`.
+    """
+    return np.log(ALPHA_MIN / opacity) - 1e-6, np.exp(-a), np.exp(-b), np.exp(-c)
+
+
+@numba.njit(cache=True, inline="always")
 def _span_and_start(mx: float, my: float, a: float, b: float, c: float, thr: float, row: int, c0: int,
                     c1: int, prev_col: int, gauss: float, right: float, down: float, step_a: float,
                     step_b: float, step_c: float) -> tuple[int, int, float, float, float]:
@@ -189,8 +199,7 @@ def _forward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.nd
         c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
         mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
         opacity = opacities[g]
-        thr = np.log(ALPHA_MIN / opacity) - 1e-6
-        step_a, step_b, step_c = np.exp(-a), np.exp(-b), np.exp(-c)
+        thr, step_a, step_b, step_c = _entry_constants(a, b, c, opacity)
         start_col = -1  # column of the last span start; -1: none yet (or an empty row since)
         start_gauss = start_right = start_down = 0.0
         for row in range(r0, r1 + 1):
@@ -286,10 +295,9 @@ def _backward_tile(tile: int, offsets: np.ndarray, ids: np.ndarray, mean2d: np.n
         c0, c1, r0, r1 = _pixel_box(mean2d, extent, g, col0, col1, row0, row1)
         mx, my, a, b, c = mean2d[g, 0], mean2d[g, 1], conic[g, 0], conic[g, 1], conic[g, 2]
         opacity = opacities[g]
-        thr = np.log(ALPHA_MIN / opacity) - 1e-6
+        thr, step_a, step_b, step_c = _entry_constants(a, b, c, opacity)
         grad[:] = 0
         g_op = s_x = s_y = s_xx = s_xy = s_yy = 0.0  # Σ dL/dα·gauss and d_power-weighted moments
-        step_a, step_b, step_c = np.exp(-a), np.exp(-b), np.exp(-c)
         start_col = -1  # as in _forward_tile
         start_gauss = start_right = start_down = 0.0
         for row in range(r0, r1 + 1):

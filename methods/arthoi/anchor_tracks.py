@@ -154,7 +154,8 @@ class RenderAnchor:
             ok &= (bound >= 0) & observed[rows, cols] & free[rows, cols]
             targets.append(moved[ok])
             gaussians.append(bound[ok])
-        if not targets or sum(len(g) for g in gaussians) == 0:
+        n_targets = sum(len(g) for g in gaussians)
+        if n_targets == 0:
             return None
-        self.n_targets[t] = sum(len(g) for g in gaussians)
+        self.n_targets[t] = n_targets
         return np.concatenate(targets), np.concatenate(gaussians)
