@@ -184,7 +184,7 @@ def test_crop_and_scale_grid_matches_full_render(door_scene) -> None:  # noqa: A
     w2c = torch.as_tensor(camera.world2cam)
     full = rasterize(*args, w2c, torch.as_tensor(camera.K), WIDTH, HEIGHT).rgb
     mask = sample.masks.object[0]
-    K, width, height, target, target_mask, n_pixels, _ = _render_grid(
+    K, width, height, target, target_mask, n_pixels, _, _ = _render_grid(
         camera, sample.video[0], mask, np.zeros((0, 2)), Stage1Config(crop_margin_px=2)
     )
     assert n_pixels == width * height
@@ -470,8 +470,8 @@ def test_crop_to_part_renders_less_but_optimises_the_same(door_scene) -> None:  
     uv, _ = project_points_np(cloud.means, camera)
     config = Stage1Config(crop_margin_px=2)
     frame, mask = sample.video[1], sample.masks.object[1]
-    _, w_obj, h_obj, _, _, n_obj, _ = _render_grid(camera, frame, mask, uv, config)
-    _, w_part, h_part, _, _, n_part, _ = _render_grid(
+    _, w_obj, h_obj, _, _, n_obj, _, _ = _render_grid(camera, frame, mask, uv, config)
+    _, w_part, h_part, _, _, n_part, _, _ = _render_grid(
         camera, sample.video[1], sample.masks.object[1], uv, config, uv[is_dynamic]
     )
     assert w_part * h_part < 0.8 * w_obj * h_obj
@@ -535,7 +535,7 @@ def test_render_grid_seen_weight_is_the_uncovered_part_of_the_crop(door_scene) -
     occluder[10:20, 20:30] = True
     uv = np.array([[15.0, 8.0], [50.0, 40.0]])
     config = Stage1Config(crop_margin_px=2)
-    K, w, h, _, _, _, seen = _render_grid(
+    K, w, h, _, _, _, seen, _ = _render_grid(
         sample.camera, sample.video[0], sample.masks.object[0], uv, config, None, occluder
     )
     x0, y0 = (
@@ -544,11 +544,11 @@ def test_render_grid_seen_weight_is_the_uncovered_part_of_the_crop(door_scene) -
     )
     np.testing.assert_array_equal(seen.numpy(), 1.0 - occluder[y0 : y0 + h, x0 : x0 + w])
     half = dataclasses.replace(config, resolution_scale=0.5)
-    *_, seen_half = _render_grid(
+    *_, seen_half, _ = _render_grid(
         sample.camera, sample.video[0], sample.masks.object[0], uv, half, None, occluder
     )
     assert abs(float(seen_half.mean()) - float(seen.mean())) < 0.02  # area-resampled: the same share
-    *_, no_occluder = _render_grid(sample.camera, sample.video[0], sample.masks.object[0], uv, config)
+    *_, no_occluder, _ = _render_grid(sample.camera, sample.video[0], sample.masks.object[0], uv, config)
     assert bool((no_occluder == 1).all())
 
 
@@ -593,3 +593,39 @@ def test_posed_points_and_part_poses_have_known_values() -> None:
     out = _posed_points(points, np.array([1, 2]), two_parts).numpy()
     np.testing.assert_allclose(out[0], [[1.0, 1.0, 0.0], [0.1, 0.0, 1.0]], atol=1e-12)
     np.testing.assert_allclose(out[1], [[2.1, 0.0, 0.0], [1.0, -1.0, 1.0]], atol=1e-12)
+
+
+def test_image_sums_count_video_pixels(door_scene) -> None:  # noqa: ANN001
+    """``image_sums``: L_r^o is the box mean times the box's pixel count, and the same at half resolution."""
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, frame_terms, object_frame_loss
+
+    sample, cloud, is_dynamic, _, _, _, gt = door_scene
+    camera = sample.camera
+    tensors = CloudTensors.from_cloud(cloud)
+    dyn = torch.as_tensor(is_dynamic)
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    uv, _ = project_points_np(cloud.means, camera)
+    t = len(gt) - 1
+    pose = torch.eye(4, dtype=torch.float64)  # the rest pose against the last (turned) frame: a large loss
+
+    def loss(**overrides: object) -> float:
+        config = Stage1Config(use_Ltr=False, use_La=False, **overrides)  # type: ignore[arg-type]
+        terms = frame_terms(
+            tensors, dyn, sample.video[t], sample.masks.object[t], None, None, None, None, camera, config, uv,
+        )  # fmt: skip
+        value = object_frame_loss(pose, tensors, dyn, tensors.colors, terms, world2cam, k_full, config)
+        return float(value), terms.n_pixels
+
+    summed, n_pixels = loss(beta_silhouette=0.0, image_sums=True)
+    mean, _ = loss(beta_silhouette=0.0, image_sums=False)
+    assert summed > 0
+    np.testing.assert_allclose(summed, 3 * n_pixels * mean, rtol=1e-5)
+    silhouette_sum = loss(beta_silhouette=1.0, image_sums=True)[0] - summed
+    silhouette_mean = loss(beta_silhouette=1.0, image_sums=False)[0] - mean
+    np.testing.assert_allclose(silhouette_sum, n_pixels * silhouette_mean, rtol=1e-4)
+    half = loss(resolution_scale=0.5, image_sums=True)[0]
+    full = loss(image_sums=True)[0]
+    # In video pixels: counted in render pixels the half-resolution sum would be a quarter. (Not equal:
+    # the half-resolution target and render are smoother, their squared differences smaller.)
+    assert 0.6 < half / full < 1.4

@@ -125,6 +125,10 @@ class StageOptions:
     beta_silhouette: float = field(
         default=0.1, metadata={"help": "Stage I: weight β of the silhouette term of L_r^o"}
     )
+    image_sums: bool = field(
+        default=False,
+        metadata={"help": "Stage I: L_r^o as the paper's sums over (video) pixels, not box means"},
+    )
     track_robust_px: float = field(
         default=3.0, metadata={"help": "Stage I: Cauchy scale of L_tr, pixels (0: the paper's L2)"}
     )

@@ -18,7 +18,7 @@ lr_translation = 1e-3 m (Adam's step is about lr per iteration).
 
 Losses (all differentiable in ξ):
 
-- ``L_r^o`` (paper Eq. "reconstruction"): mean over the rendered crop of ``M(t)·‖R(G(t)) − I(t)‖²``
+- ``L_r^o`` (paper Eq. "reconstruction"): mean over the object's box of ``M(t)·‖R(G(t)) − I(t)‖²``
   (RGB in [0, 1], rendered over black; only pixels inside the observed object mask, so the background
   and occluders do not pull) plus ``β · mean (S(α) − M(t))²``. The paper's silhouette is "alpha
   thresholding", which has no gradient; ``S(α) = sigmoid((α − ½)/τ)`` is its smooth version. Raw alpha
@@ -26,6 +26,11 @@ Losses (all differentiable in ξ):
   pose. On the test scene (photometric only, 30° over 6 frames) raw alpha with β = 1 ended 8° off,
   β = 0.1 with τ = 0.03 (the defaults) 0.7° off, β = 0 (RGB alone) 0.04° off: the silhouette stays as
   the paper's term for real videos, where the object's colours are less distinctive, with a small β.
+  At this scale L_tr outweighs L_r^o by about 1000×. ``image_sums`` makes both the paper's sums over
+  pixels, counted in video pixels (a render pixel at ``resolution_scale`` s counts 1/s²): then the image
+  terms lead. Measured (docs/arthoi.md): that fixes the hinge cabinet, whose doors' tracks drift as
+  they turn edge-on while their silhouette says where they are, and breaks the metaworld door, drawer
+  and microwave, where the image terms pull the part back towards its rest pose; so it is off by default.
 - ``L_a`` (paper Eq. L_a): sum over binding pairs (dynamic d, static s) of
   ``(‖μ_d(t) − μ_s‖ − ‖μ_d(0) − μ_s‖)²``, metres², exactly as the paper writes it.
 - ``L_s``: the paper only says it "penalizes abrupt changes in T^d(t)". We use a constant-velocity
@@ -74,8 +79,9 @@ this frame ∪ the warm start's projected Gaussians, plus a margin) by shifting 
 optionally rendered at ``resolution_scale``; targets are area-resampled to the same grid. With
 ``crop_to_part`` (default) only the moving part's box (its warm start's projected Gaussians plus the margin)
 is rendered: nothing outside it depends on the part's pose, so the gradients are those of the object's
-box; the image terms are sums divided by the object box's pixel count, so the losses keep their balance
-and differ from the object-box crop by a constant.
+box and the losses differ from the object-box crop by a constant (the static pixels outside the part's
+box; the image terms still divide by the object box's pixel count, or with ``image_sums`` count video
+pixels), so the losses keep their balance.
 """
 
 from __future__ import annotations
@@ -109,6 +115,13 @@ class Stage1Config:
         default=1e-3, metadata={"help": "Adam lr of the translation increment v, metres per step"}
     )
     beta_silhouette: float = field(default=0.1, metadata={"help": "weight β of the silhouette L2 in L_r^o"})
+    image_sums: bool = field(
+        default=False,
+        metadata={
+            "help": "L_r^o as the paper's sums over pixels (video pixels: a render pixel at resolution_scale "
+            "s counts 1/s²) instead of means over the object's box"
+        },
+    )
     silhouette_temperature: float = field(
         default=0.03, metadata={"help": "τ of the soft alpha threshold sigmoid((α − ½)/τ)"}
     )
@@ -324,19 +337,21 @@ def _render_grid(
     config: Stage1Config,
     part_uv: np.ndarray | None = None,
     occluder_mask: np.ndarray | None = None,
-) -> tuple[Tensor, int, int, Tensor, Tensor, float, Tensor]:
+) -> tuple[Tensor, int, int, Tensor, Tensor, float, Tensor, float]:
     """Intrinsics, size and resampled targets of the (cropped, scaled) image that the losses use.
 
     The object's box is the target mask and ``uv_hint`` plus the margin. With ``part_uv`` (the moving
     part's projected centres, ``crop_to_part``) only the part's box plus the margin is rendered: outside
-    it nothing depends on the part's pose. The losses divide by the object box's pixel count either way
-    (the returned ``n_pixels``), so the crop changes what is rendered, not the balance of the losses.
+    it nothing depends on the part's pose. The image sums count video pixels (``pixel_area``) or, with
+    ``image_sums`` off, divide by the object box's pixel count (``n_pixels``) either way: the crop
+    changes what is rendered, not the balance of the losses.
 
     Returns:
         K (3, 3) float64, width, height, target RGB (h, w, 3) float32 in [0, 1] already multiplied by the
         mask, target mask (h, w) float32 in [0, 1], ``n_pixels``: the object box's pixel count at the
-        render scale (h · w without ``part_uv``), and the *seen* weight (h, w) float32 in [0, 1]: 0 where
-        ``occluder_mask`` (H, W) bool covers the pixel (what is behind is unknown), 1 elsewhere.
+        render scale (h · w without ``part_uv``), the *seen* weight (h, w) float32 in [0, 1]: 0 where
+        ``occluder_mask`` (H, W) bool covers the pixel (what is behind is unknown), 1 elsewhere, and
+        ``pixel_area``: video pixels per render pixel (1 at ``resolution_scale`` 1).
     """
     K = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64).clone()
     frame = np.asarray(target_rgb)
@@ -350,6 +365,7 @@ def _render_grid(
         seen = 1.0 - torch.as_tensor(np.asarray(occluder_mask, dtype=bool), dtype=torch.float32)
     width, height = int(camera.width), int(camera.height)
     n_pixels = float(width * height)
+    pixel_area = 1.0
     if config.crop:
         x0, y0, x1, y1 = _crop_box(
             np.asarray(target_mask, dtype=bool), uv_hint, config.crop_margin_px, width, height
@@ -369,6 +385,7 @@ def _render_grid(
         new_h = max(1, round(height * config.resolution_scale))
         n_pixels *= (new_w / width) * (new_h / height)
         sx, sy = new_w / width, new_h / height
+        pixel_area = 1.0 / (sx * sy)
         # With pixel centres at integers, pixel i covers [i − ½, i + ½): x' = (x + ½)·s − ½.
         K[0, 0] *= sx
         K[1, 1] *= sy
@@ -383,7 +400,7 @@ def _render_grid(
         width, height = new_w, new_h
     if not config.crop or part_uv is None:
         n_pixels = float(width * height)
-    return K, width, height, rgb, mask, n_pixels, seen
+    return K, width, height, rgb, mask, n_pixels, seen, pixel_area
 
 
 # ------------------------------------------------------------------------------------------ one frame
@@ -396,8 +413,10 @@ class FrameTerms:
         width, height: the grid's size, pixels.
         rgb: (h, w, 3) float32 target colours in [0, 1], zero outside the object mask.
         mask: (h, w) float32 target object mask.
-        n_pixels: the object box's pixel count (the image terms divide by it).
+        n_pixels: the object box's pixel count at the render scale (``image_sums`` off: the image
+            terms divide by it).
         seen: (h, w) float32, 0 under an occluder.
+        pixel_area: video pixels per render pixel (``image_sums``: the image sums are multiplied by it).
         tracks: (Gaussian indices (M, J), weights (M, J), target pixels (M, 2)) of the usable tracks, or None.
         pairs: (pairs (E, 2), dynamic ends (E, 3), static ends (E, 3), rest lengths (E,)) float64, or None.
     """
@@ -409,6 +428,7 @@ class FrameTerms:
     mask: Tensor
     n_pixels: float
     seen: Tensor
+    pixel_area: float
     tracks: tuple[Tensor, Tensor, Tensor] | None
     pairs: tuple[Tensor, Tensor, Tensor, Tensor] | None
 
@@ -434,7 +454,7 @@ def frame_terms(
     ``part_uv``: the moving part's (``crop_to_part``), or None. Tracks count only where they are finite
     and bound to at least one dynamic Gaussian (static ones carry no motion).
     """
-    K, width, height, rgb, mask, n_pixels, seen = _render_grid(
+    K, width, height, rgb, mask, n_pixels, seen, pixel_area = _render_grid(
         camera, target_rgb, target_mask, uv_hint, config, part_uv, occluder_mask
     )
     dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
@@ -460,7 +480,7 @@ def frame_terms(
         means64 = cloud.means.to(torch.float64)
         rest = (means64[pairs[:, 0]] - means64[pairs[:, 1]]).norm(dim=-1)
         pairs_ok = (pairs, means64[pairs[:, 0]], means64[pairs[:, 1]], rest)
-    return FrameTerms(K, width, height, rgb, mask, n_pixels, seen, track_ok, pairs_ok)
+    return FrameTerms(K, width, height, rgb, mask, n_pixels, seen, pixel_area, track_ok, pairs_ok)
 
 
 def object_frame_loss(
@@ -500,10 +520,14 @@ def object_frame_loss(
     )  # type: ignore[arg-type]  # fmt: skip
     # RGB only inside the observed mask (background and occluders say nothing about the object's colour);
     # the silhouette term covers the object's extent where it is seen (not behind an occluder). Both are
-    # means over the object's box (sums over the rendered crop divided by the box's pixel count).
+    # sums over the rendered crop in video pixels (image_sums), or means over the object's box.
     silhouette = soft_silhouette(out.alpha, config.silhouette_temperature)
-    photometric = (terms.mask[..., None] * (out.rgb - terms.rgb) ** 2).sum() / (3 * terms.n_pixels)
-    silhouette_loss = (terms.seen * (silhouette - terms.mask) ** 2).sum() / terms.n_pixels
+    photometric = (terms.mask[..., None] * (out.rgb - terms.rgb) ** 2).sum()
+    silhouette_loss = (terms.seen * (silhouette - terms.mask) ** 2).sum()
+    if config.image_sums:
+        photometric, silhouette_loss = photometric * terms.pixel_area, silhouette_loss * terms.pixel_area
+    else:
+        photometric, silhouette_loss = photometric / (3 * terms.n_pixels), silhouette_loss / terms.n_pixels
     loss = photometric + config.beta_silhouette * silhouette_loss
     if terms.pairs is not None:
         _, dyn_rest, static_rest, rest = terms.pairs
