@@ -120,6 +120,10 @@ class StageOptions:
         default=3.0, metadata={"help": "tracks end within this many pixels of the human's mask"}
     )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
+    presolve_iterations: int = field(
+        default=200,
+        metadata={"help": "Stage I: Adam steps per frame on the terms without a render, first (0: none)"},
+    )
     lambda_tr: float = field(default=2.0, metadata={"help": "Stage I: weight λ_tr of the tracking loss"})
     lambda_s: float = field(default=1.0, metadata={"help": "Stage I: weight λ_s of the smoothness loss"})
     beta_silhouette: float = field(

@@ -150,6 +150,13 @@ class Stage1Config:
     )
     lr_gain: float = field(default=1e-2, metadata={"help": "Adam lr of the colour gain, per step"})
     grad_clip: float = field(default=1.0, metadata={"help": "gradient-norm clip of the increment"})
+    presolve_iterations: int = field(
+        default=200,
+        metadata={
+            "help": "before the rendered iterations, at most this many Adam steps on the terms that need no "
+            "render (L_tr, L_a, L_s) from the warm start; 0: none"
+        },
+    )
     max_step_deg: float = field(
         default=5.0,
         metadata={"help": "an iterate turned more than this from the warm start is never returned, degrees"},
@@ -529,6 +536,23 @@ def object_frame_loss(
     else:
         photometric, silhouette_loss = photometric / (3 * terms.n_pixels), silhouette_loss / terms.n_pixels
     loss = photometric + config.beta_silhouette * silhouette_loss
+    return loss + render_free_loss(pose, cloud, terms, world2cam, k_full, config, smooth)
+
+
+def render_free_loss(
+    pose: Tensor,
+    cloud: CloudTensors,
+    terms: FrameTerms,
+    world2cam: Tensor,
+    k_full: Tensor,
+    config: Stage1Config,
+    smooth: Tensor | None = None,
+) -> Tensor:
+    """``λ_a L_a (+ smooth) + λ_tr L_tr`` at ``pose``: what :func:`object_frame_loss` adds without a render.
+
+    Arguments as in :func:`object_frame_loss`. Returns the scalar (float64; 0 when no term applies).
+    """
+    loss = torch.zeros((), dtype=torch.float64)
     if terms.pairs is not None:
         _, dyn_rest, static_rest, rest = terms.pairs
         moved = dyn_rest @ pose[:3, :3].T + pose[:3, 3]
@@ -599,15 +623,33 @@ def optimise_frame(
     prev_delta = None if t_prev2 is None else t_prev @ _invert(t_prev2)
     inv_prev = _invert(t_prev)
 
-    moved_start = cloud.means.to(torch.float64).clone()
-    moved_start[dyn] = moved_start[dyn] @ start[:3, :3].T + start[:3, 3]
-    centroid = moved_start[dyn].mean(dim=0) if bool(dyn.any()) else moved_start.mean(dim=0)
-    uv_hint = _project(moved_start, world2cam, k_full).numpy()
-    part_uv = uv_hint[dyn.numpy()] if config.crop_to_part else None
-    terms = frame_terms(
-        cloud, dyn, target_rgb, target_mask, tracks_t, track_gaussians, track_weights, binding_pairs, camera,
-        config, uv_hint, part_uv, occluder_mask,
-    )  # fmt: skip
+    warm = start
+
+    def smooth_term(pose: Tensor) -> Tensor | None:
+        if not config.use_Ls or prev_delta is None:
+            return None
+        diff = pose @ inv_prev - prev_delta
+        smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
+        return config.lambda_s * smooth
+
+    def terms_around(pose: Tensor) -> tuple[FrameTerms, Tensor]:
+        """The frame's targets with the crop around ``pose``, and the part's centroid there."""
+        moved = cloud.means.to(torch.float64).clone()
+        moved[dyn] = moved[dyn] @ pose[:3, :3].T + pose[:3, 3]
+        centre = moved[dyn].mean(dim=0) if bool(dyn.any()) else moved.mean(dim=0)
+        uv_hint = _project(moved, world2cam, k_full).numpy()
+        part_uv = uv_hint[dyn.numpy()] if config.crop_to_part else None
+        found = frame_terms(
+            cloud, dyn, target_rgb, target_mask, tracks_t, track_gaussians, track_weights, binding_pairs,
+            camera, config, uv_hint, part_uv, occluder_mask,
+        )  # fmt: skip
+        return found, centre
+
+    terms, centroid = terms_around(start)
+    if config.presolve_iterations > 0 and terms.tracks is not None:
+        start = _presolve(start, centroid, cloud, terms, world2cam, k_full, config, smooth_term)
+        if start is not warm:
+            terms, centroid = terms_around(start)
 
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -634,12 +676,7 @@ def optimise_frame(
         colours = cloud.colors
         if gain_param is not None:
             colours = colours * (1 + dyn_colour * (gain_param.to(dtype) - 1))
-        smooth = None
-        if config.use_Ls and t_prev2 is not None:
-            delta = pose @ inv_prev
-            diff = delta - prev_delta
-            smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
-            smooth = config.lambda_s * smooth
+        smooth = smooth_term(pose)
         loss = object_frame_loss(pose, cloud, dyn, colours, terms, world2cam, k_full, config, smooth)
         value = float(loss.detach())
         if not math.isfinite(value):
@@ -651,7 +688,7 @@ def optimise_frame(
         if not torch.isfinite(grad_norm):
             break
         history.append(value)
-        plausible = float(omega.detach().norm()) <= max_step_rad
+        plausible = _turn_angle(pose.detach(), warm) <= max_step_rad
         if value < best_loss and plausible:
             best_loss, best_pose = value, pose.detach().clone()
             if gain_param is not None:
@@ -665,6 +702,58 @@ def optimise_frame(
     if gain is not None and best_gain is not None:
         gain.copy_(best_gain.to(gain.dtype))
     return orthonormalise(best_pose), history
+
+
+def _turn_angle(pose: Tensor, reference: Tensor) -> float:
+    """Rotation angle (radians) between two (4, 4) poses' rotation blocks."""
+    cosine = (float(torch.trace(pose[:3, :3] @ reference[:3, :3].T)) - 1.0) / 2.0
+    return math.acos(min(1.0, max(-1.0, cosine)))
+
+
+def _presolve(
+    start: Tensor,
+    centroid: Tensor,
+    cloud: CloudTensors,
+    terms: FrameTerms,
+    world2cam: Tensor,
+    k_full: Tensor,
+    config: Stage1Config,
+    smooth_term: Callable[[Tensor], Tensor | None],
+) -> Tensor:
+    """The pose that Adam reaches on :func:`render_free_loss` alone from ``start`` (``presolve_iterations``).
+
+    The same increment about ``centroid``, learning rates, clipping and early stopping as the rendered
+    loop of :func:`optimise_frame`, without a render: an iteration costs a projection of the tracks'
+    Gaussians. Returns the iterate with the lowest loss within ``max_step_deg`` of ``start`` (``start``
+    itself, the same object, when none is lower or finite).
+    """
+    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    optimiser = torch.optim.Adam(
+        [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
+    )
+    to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
+    max_step_rad = math.radians(config.max_step_deg)
+    best_loss, best_pose = math.inf, start
+    ref_loss, last_improved = math.inf, 0
+    for iteration in range(config.presolve_iterations):
+        optimiser.zero_grad()
+        pose = to_centroid @ pose_from_increment(omega, v) @ from_centroid @ start
+        loss = render_free_loss(pose, cloud, terms, world2cam, k_full, config, smooth_term(pose))
+        value = float(loss.detach())
+        if not math.isfinite(value):
+            break
+        loss.backward()
+        if not torch.isfinite(torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)):
+            break
+        if value < best_loss and float(omega.detach().norm()) <= max_step_rad:
+            best_loss, best_pose = value, pose.detach().clone()
+        if value < ref_loss * (1 - config.early_stop_rel):
+            ref_loss, last_improved = value, iteration
+        elif iteration - last_improved >= config.patience:
+            break
+        optimiser.step()
+    return best_pose
 
 
 # ------------------------------------------------------------------------------------------ all frames
