@@ -629,3 +629,46 @@ def test_image_sums_count_video_pixels(door_scene) -> None:  # noqa: ANN001
     # In video pixels: counted in render pixels the half-resolution sum would be a quarter. (Not equal:
     # the half-resolution target and render are smoother, their squared differences smaller.)
     assert 0.6 < half / full < 1.4
+
+
+def test_presolve_reaches_the_tracks_pose_without_rendering(door_scene) -> None:  # noqa: ANN001
+    """From a warm start 4° behind, the render-free presolve lands on the door (exact tracks)."""
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _presolve, frame_terms, render_free_loss
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    camera = sample.camera
+    tensors = CloudTensors.from_cloud(cloud)
+    dyn = torch.as_tensor(is_dynamic)
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    t = 3
+    start = torch.as_tensor(revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(15.0 - 4.0)))
+    assert _errors_deg(start.numpy()[None], gt[t][None])[0] > 3.9
+    config = Stage1Config()
+    uv, _ = project_points_np(cloud.means, camera)
+    terms = frame_terms(
+        tensors, dyn, sample.video[t], sample.masks.object[t], tracks[t], track_gaussians, None, pairs,
+        camera, config, uv,
+    )  # fmt: skip
+    centroid = tensors.means.to(torch.float64)[dyn].mean(dim=0)
+    pose = _presolve(start, centroid, tensors, terms, world2cam, k_full, config, lambda _: None)
+    assert _errors_deg(pose.numpy()[None], gt[t][None])[0] < 0.5
+    before = float(render_free_loss(start, tensors, terms, world2cam, k_full, config))
+    after = float(render_free_loss(pose, tensors, terms, world2cam, k_full, config))
+    assert after < 0.01 * before
+    # No tracks, no iterations: the start itself comes back.
+    assert _presolve(start, centroid, tensors, terms, world2cam, k_full, Stage1Config(presolve_iterations=0),
+                     lambda _: None) is start  # fmt: skip
+
+
+def test_presolve_keeps_the_answer_with_fewer_rendered_iterations(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    with_presolve = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, pairs, Stage1Config())
+    without = run_stage1(
+        sample, cloud, is_dynamic, tracks, track_gaussians, pairs, Stage1Config(presolve_iterations=0)
+    )
+    assert _errors_deg(with_presolve.part_transforms, gt).max() < 2.0
+    apart = geodesic_angle(with_presolve.part_transforms[:, :3, :3], without.part_transforms[:, :3, :3])
+    assert np.degrees(apart).max() < 1.0
+    rendered = with_presolve.timings["iterations"][1:].sum()
+    assert rendered < 0.8 * without.timings["iterations"][1:].sum()
