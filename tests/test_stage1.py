@@ -656,7 +656,7 @@ def test_presolve_reaches_the_tracks_pose_without_rendering(door_scene) -> None:
     before = float(render_free_loss(start, tensors, terms, world2cam, k_full, config))
     after = float(render_free_loss(pose, tensors, terms, world2cam, k_full, config))
     assert after < 0.01 * before
-    # No tracks, no iterations: the start itself comes back.
+    # No iterations: the start itself comes back.
     assert _presolve(start, centroid, tensors, terms, world2cam, k_full, Stage1Config(presolve_iterations=0),
                      lambda _: None) is start  # fmt: skip
 
