@@ -52,6 +52,13 @@ Losses (all differentiable in ξ):
 
 Beyond the paper (tested on a scene with a known answer):
 
+- **Presolve** (``presolve_iterations``, 200 by default): before the rendered iterations, Adam runs on
+  the terms that need no render (λ_tr L_tr + λ_a L_a + λ_s L_s) from the warm start, with the same
+  increment, learning rates, clipping and early stopping; the rendered iterations (and the crop) then
+  start from its result, and ``max_step_deg`` still counts from the warm start. L_tr outweighs L_r^o,
+  so most rendered iterations only followed the tracks; a presolve iteration costs a projection of the
+  tracks' Gaussians instead of a render (two-door cabinet: Stage I 160 → 88 s, docs/arthoi.md).
+
 - **Occluders** (``occluder_aware``, on by default; samples with a human mask): the silhouette term of
   ``L_r^o`` skips the pixels the human covers (grown by one pixel for its blended edge). There the object
   mask is 0 whether or not the part is behind, so the plain term pushes the part out from under the
@@ -94,6 +101,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+
+from arthoi_bench.geometry.rotations import geodesic_angle
 
 if TYPE_CHECKING:
     from torch import Tensor
@@ -688,7 +697,7 @@ def optimise_frame(
         if not torch.isfinite(grad_norm):
             break
         history.append(value)
-        plausible = _turn_angle(pose.detach(), warm) <= max_step_rad
+        plausible = float(geodesic_angle(pose.detach()[:3, :3].numpy(), warm[:3, :3].numpy())) <= max_step_rad
         if value < best_loss and plausible:
             best_loss, best_pose = value, pose.detach().clone()
             if gain_param is not None:
@@ -702,12 +711,6 @@ def optimise_frame(
     if gain is not None and best_gain is not None:
         gain.copy_(best_gain.to(gain.dtype))
     return orthonormalise(best_pose), history
-
-
-def _turn_angle(pose: Tensor, reference: Tensor) -> float:
-    """Rotation angle (radians) between two (4, 4) poses' rotation blocks."""
-    cosine = (float(torch.trace(pose[:3, :3] @ reference[:3, :3].T)) - 1.0) / 2.0
-    return math.acos(min(1.0, max(-1.0, cosine)))
 
 
 def _presolve(
