@@ -595,17 +595,23 @@ def test_posed_points_and_part_poses_have_known_values() -> None:
     np.testing.assert_allclose(out[1], [[2.1, 0.0, 0.0], [1.0, -1.0, 1.0]], atol=1e-12)
 
 
-def test_image_sums_count_video_pixels(door_scene) -> None:  # noqa: ANN001
-    """``image_sums``: L_r^o is the box mean times the box's pixel count, and the same at half resolution."""
-    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, frame_terms, object_frame_loss
+def _frame_tensors(cloud: GaussianCloud, is_dynamic: np.ndarray, camera: Camera):  # noqa: ANN202
+    """Stage I's inputs for one frame's losses: tensors, dynamic mask, world2cam, K, the centres' pixels."""
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors
 
-    sample, cloud, is_dynamic, _, _, _, gt = door_scene
-    camera = sample.camera
-    tensors = CloudTensors.from_cloud(cloud)
-    dyn = torch.as_tensor(is_dynamic)
     world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
     k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
     uv, _ = project_points_np(cloud.means, camera)
+    return CloudTensors.from_cloud(cloud), torch.as_tensor(is_dynamic), world2cam, k_full, uv
+
+
+def test_image_sums_count_video_pixels(door_scene) -> None:  # noqa: ANN001
+    """``image_sums``: L_r^o is the box mean times the box's pixel count, and the same at half resolution."""
+    from arthoi_bench.methods.arthoi.stage1 import frame_terms, object_frame_loss
+
+    sample, cloud, is_dynamic, _, _, _, gt = door_scene
+    camera = sample.camera
+    tensors, dyn, world2cam, k_full, uv = _frame_tensors(cloud, is_dynamic, camera)
     t = len(gt) - 1
     pose = torch.eye(4, dtype=torch.float64)  # the rest pose against the last (turned) frame: a large loss
 
@@ -633,19 +639,15 @@ def test_image_sums_count_video_pixels(door_scene) -> None:  # noqa: ANN001
 
 def test_presolve_reaches_the_tracks_pose_without_rendering(door_scene) -> None:  # noqa: ANN001
     """From a warm start 4° behind, the render-free presolve lands on the door (exact tracks)."""
-    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _presolve, frame_terms, render_free_loss
+    from arthoi_bench.methods.arthoi.stage1 import _presolve, frame_terms, render_free_loss
 
     sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
     camera = sample.camera
-    tensors = CloudTensors.from_cloud(cloud)
-    dyn = torch.as_tensor(is_dynamic)
-    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
-    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    tensors, dyn, world2cam, k_full, uv = _frame_tensors(cloud, is_dynamic, camera)
     t = 3
     start = torch.as_tensor(revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(15.0 - 4.0)))
     assert _errors_deg(start.numpy()[None], gt[t][None])[0] > 3.9
     config = Stage1Config()
-    uv, _ = project_points_np(cloud.means, camera)
     terms = frame_terms(
         tensors, dyn, sample.video[t], sample.masks.object[t], tracks[t], track_gaussians, None, pairs,
         camera, config, uv,
