@@ -628,11 +628,9 @@ def optimise_frame(
     dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
     world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
     k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
-    start = warm_start(t_prev, t_prev2)
+    start = warm = warm_start(t_prev, t_prev2)
     prev_delta = None if t_prev2 is None else t_prev @ _invert(t_prev2)
     inv_prev = _invert(t_prev)
-
-    warm = start
 
     def smooth_term(pose: Tensor) -> Tensor | None:
         if not config.use_Ls or prev_delta is None:
@@ -750,7 +748,8 @@ def _presolve(
         if not torch.isfinite(torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)):
             break
         if value < best_loss and float(omega.detach().norm()) <= max_step_rad:
-            best_loss, best_pose = value, pose.detach().clone()
+            best_loss = value
+            best_pose = start if iteration == 0 else pose.detach().clone()  # iteration 0 is the start
         if value < ref_loss * (1 - config.early_stop_rel):
             ref_loss, last_improved = value, iteration
         elif iteration - last_improved >= config.patience:
