@@ -658,54 +658,21 @@ def optimise_frame(
         if start is not warm:
             terms, centroid = terms_around(start)
 
-    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    groups = [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
     gain_param = None
     if gain is not None and config.colour_gain:
         gain_param = gain.detach().clone().to(torch.float64).requires_grad_(True)
-        groups.append({"params": [gain_param], "lr": config.lr_gain})
-    optimiser = torch.optim.Adam(groups)
     dyn_colour = dyn[:, None].to(cloud.colors.dtype)
-    to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
 
-    def current_pose() -> Tensor:
-        return to_centroid @ pose_from_increment(omega, v) @ from_centroid @ start
-
-    history: list[float] = []
-    max_step_rad = math.radians(config.max_step_deg)
-    best_loss, best_pose = math.inf, start.clone()
-    best_gain = None if gain_param is None else gain_param.detach().clone()
-    ref_loss, last_improved = math.inf, 0
-    for iteration in range(config.iterations):
-        optimiser.zero_grad()
-        pose = current_pose()
+    def loss_of(pose: Tensor) -> Tensor:
         colours = cloud.colors
         if gain_param is not None:
             colours = colours * (1 + dyn_colour * (gain_param.to(dtype) - 1))
         smooth = smooth_term(pose)
-        loss = object_frame_loss(pose, cloud, dyn, colours, terms, world2cam, k_full, config, smooth)
-        value = float(loss.detach())
-        if not math.isfinite(value):
-            break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
-        if gain_param is not None:
-            torch.nn.utils.clip_grad_norm_([gain_param], config.grad_clip)
-        if not torch.isfinite(grad_norm):
-            break
-        history.append(value)
-        plausible = float(geodesic_angle(pose.detach()[:3, :3].numpy(), warm[:3, :3].numpy())) <= max_step_rad
-        if value < best_loss and plausible:
-            best_loss, best_pose = value, pose.detach().clone()
-            if gain_param is not None:
-                best_gain = gain_param.detach().clone()
-        # Early stopping: the best loss must improve by early_stop_rel (relative) within `patience` steps.
-        if value < ref_loss * (1 - config.early_stop_rel):
-            ref_loss, last_improved = value, iteration
-        elif iteration - last_improved >= config.patience:
-            break
-        optimiser.step()
+        return object_frame_loss(pose, cloud, dyn, colours, terms, world2cam, k_full, config, smooth)
+
+    best_pose, best_gain, history = _adam_on_increment(
+        start, centroid, warm, loss_of, config, config.iterations, gain_param
+    )
     if gain is not None and best_gain is not None:
         gain.copy_(best_gain.to(gain.dtype))
     return orthonormalise(best_pose), history
@@ -723,39 +690,83 @@ def _presolve(
 ) -> Tensor:
     """The pose that Adam reaches on :func:`render_free_loss` alone from ``start`` (``presolve_iterations``).
 
-    The same increment about ``centroid``, learning rates, clipping and early stopping as the rendered
-    loop of :func:`optimise_frame`, without a render: an iteration costs a projection of the tracks'
-    Gaussians. Returns the iterate with the lowest loss within ``max_step_deg`` of ``start`` (``start``
-    itself, the same object, when none is lower or finite).
+    :func:`_adam_on_increment` as in the rendered loop of :func:`optimise_frame`, without a render: an
+    iteration costs a projection of the tracks' Gaussians. Returns the iterate with the lowest loss within
+    ``max_step_deg`` of ``start`` (``start`` itself, the same object, when none is lower or finite).
+    """
+
+    def loss_of(pose: Tensor) -> Tensor:
+        return render_free_loss(pose, cloud, terms, world2cam, k_full, config, smooth_term(pose))
+
+    return _adam_on_increment(start, centroid, start, loss_of, config, config.presolve_iterations)[0]
+
+
+def _adam_on_increment(
+    start: Tensor,
+    centroid: Tensor,
+    warm: Tensor,
+    loss_of: Callable[[Tensor], Tensor],
+    config: Stage1Config,
+    iterations: int,
+    gain: Tensor | None = None,
+) -> tuple[Tensor, Tensor | None, list[float]]:
+    """Adam on the increment ``ξ = (ω, v)`` about ``centroid`` applied to ``start`` (module docstring).
+
+    Gradient-norm clipping (the increment; the gain on its own), the ``early_stop_rel`` / ``patience`` rule,
+    and the best iterate among those turned at most ``max_step_deg`` from ``warm`` (the frame's warm start).
+
+    Args:
+        start: (4, 4) float64 pose at ξ = 0.
+        centroid: (3,) the part's centroid at ``start``, metres.
+        warm: (4, 4) the frame's warm start, for the ``max_step_deg`` bound.
+        loss_of: the scalar loss of a (4, 4) pose (it may read ``gain``).
+        config: learning rates, clipping, early stopping, ``max_step_deg``.
+        iterations: most iterations.
+        gain: (3,) float64 leaf tensor optimised alongside (``lr_gain``), or None.
+
+    Returns:
+        The best pose (``start`` itself when iteration 0 is best or none is finite), the gain at it (a
+        copy; None without ``gain``) and the loss per iteration run.
     """
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    optimiser = torch.optim.Adam(
-        [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
-    )
+    groups = [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
+    if gain is not None:
+        groups.append({"params": [gain], "lr": config.lr_gain})
+    optimiser = torch.optim.Adam(groups)
     to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
+    history: list[float] = []
     max_step_rad = math.radians(config.max_step_deg)
     best_loss, best_pose = math.inf, start
+    best_gain = None if gain is None else gain.detach().clone()
     ref_loss, last_improved = math.inf, 0
-    for iteration in range(config.presolve_iterations):
+    for iteration in range(iterations):
         optimiser.zero_grad()
         pose = to_centroid @ pose_from_increment(omega, v) @ from_centroid @ start
-        loss = render_free_loss(pose, cloud, terms, world2cam, k_full, config, smooth_term(pose))
+        loss = loss_of(pose)
         value = float(loss.detach())
         if not math.isfinite(value):
-            break
+            break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate
         loss.backward()
-        if not torch.isfinite(torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)):
+        grad_norm = torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
+        if gain is not None:
+            torch.nn.utils.clip_grad_norm_([gain], config.grad_clip)
+        if not torch.isfinite(grad_norm):
             break
-        if value < best_loss and float(omega.detach().norm()) <= max_step_rad:
+        history.append(value)
+        plausible = float(geodesic_angle(pose.detach()[:3, :3].numpy(), warm[:3, :3].numpy())) <= max_step_rad
+        if value < best_loss and plausible:
             best_loss = value
             best_pose = start if iteration == 0 else pose.detach().clone()  # iteration 0 is the start
+            if gain is not None:
+                best_gain = gain.detach().clone()
+        # Early stopping: the best loss must improve by early_stop_rel (relative) within `patience` steps.
         if value < ref_loss * (1 - config.early_stop_rel):
             ref_loss, last_improved = value, iteration
         elif iteration - last_improved >= config.patience:
             break
         optimiser.step()
-    return best_pose
+    return best_pose, best_gain, history
 
 
 # ------------------------------------------------------------------------------------------ all frames
