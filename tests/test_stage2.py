@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -280,6 +282,40 @@ def test_stage2_holds_a_planted_foot_still() -> None:
     before = np.linalg.norm(np.diff(prior["transl"][:, :2], axis=0), axis=1).mean()
     after = np.linalg.norm(np.diff(refined["transl"][:, :2], axis=0), axis=1).mean()
     assert after < 0.5 * before, (before, after)
+
+
+def test_collision_body_pushes_the_body_out_of_a_wall_and_leaves_the_hand_to_the_paper_term() -> None:
+    """A wall x ≥ x_w (surface points on x = x_w, outward normal −x) through the toy body: with
+    ``collision_body`` Stage II moves the body out of it; the hand (the wrist) is not one of its vertices;
+    without the option nothing pushes the body."""
+    from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, run_stage2
+
+    n_frames = 6
+    wall_x = float(np.sort(REST[:, 0])[-4])  # three joints 0–0.2 m behind the wall (one may be the wrist)
+    ys, zs = np.meshgrid(np.linspace(-1.0, 1.0, 41), np.linspace(0.0, 2.0, 41))
+    wall = np.column_stack([np.full(ys.size, wall_x), ys.ravel(), zs.ravel()])
+    normals = np.tile([-1.0, 0.0, 0.0], (len(wall), 1))
+    none = ContactTargets(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(n_frames, bool))
+    body_joints = np.array([j for j in range(28) if j != WRIST])
+
+    def depth_behind(params: dict) -> np.ndarray:
+        joints, _ = _toy_body({k: torch.as_tensor(v) for k, v in params.items()})
+        return joints[:, body_joints, 0].detach().numpy() - wall_x  # > 0: inside the wall
+
+    prior = _toy_prior(n_frames)
+    assert depth_behind(prior).max() > 0.02
+    problem = dataclasses.replace(
+        _problem(none, prior=prior, n_frames=n_frames), body_vertices=body_joints,
+        surface_points=lambda t: wall, surface_normals=lambda t: normals,
+    )  # fmt: skip
+    config = Stage2Config(
+        iterations=150, batch_frames=0, lr_root=5e-3, use_Lr=False, use_Lk=False, collision_body=True,
+        collision_body_reach_m=0.5, collision_footprint_m=0.0,
+    )  # fmt: skip
+    refined, _ = run_stage2(problem, config)
+    assert depth_behind(refined).max() < 2e-3
+    untouched, _ = run_stage2(problem, dataclasses.replace(config, collision_body=False, iterations=50))
+    np.testing.assert_allclose(untouched["transl"], prior["transl"], atol=1e-6)
 
 
 def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:

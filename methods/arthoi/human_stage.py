@@ -159,6 +159,7 @@ class HumanSetup:
         root_names: the body model's root parameters.
         prior_joints: (T, J, 3) the prior's joints, world metres.
         hands: (V_h,) hand vertex indices; feet: ``left_foot`` / ``right_foot`` vertex indices.
+        others: (V − V_h,) every other vertex (``collision_body``).
         foot_contacts: (T, 2) bool per foot (left, right), or None.
         collision_gaussians: (Q,) indices of the Gaussians L_c uses: all of them for the signed L_c
             (``collision_signed``; none when nothing moves), else a subsample of the moving parts'.
@@ -170,6 +171,7 @@ class HumanSetup:
     root_names: tuple[str, ...]
     prior_joints: np.ndarray
     hands: np.ndarray
+    others: np.ndarray
     feet: Mapping[str, np.ndarray]
     foot_contacts: np.ndarray | None
     collision_gaussians: np.ndarray
@@ -203,6 +205,7 @@ def prepare_human(
     camera = sample.camera
     sets = model.vertex_sets()
     hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
+    others = np.setdiff1d(np.arange(np.asarray(vertices).shape[1]), hands)
     feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
     foot_contacts = None
     if prior.foot_contacts is not None:
@@ -229,13 +232,48 @@ def prepare_human(
             beta=config.beta_silhouette, backend=backend,
         )  # fmt: skip
     return HumanSetup(
-        body, root_names, joints, hands, feet, foot_contacts, collision_gaussians, render_loss, n_gaussians
-    )
+        body, root_names, joints, hands, others, feet, foot_contacts, collision_gaussians, render_loss,
+        n_gaussians,
+    )  # fmt: skip
 
 
 def gaussian_normals(sample: Sample, cloud: GaussianCloud) -> np.ndarray:
     """(N, 3) canonical outward normals of the object Gaussians (their canonical points' normals)."""
     return np.asarray(sample.canonical_object.point_normals, dtype=np.float64)[cloud.point_index]
+
+
+def posed_surface(
+    sample: Sample,
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    indices: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The chosen object Gaussians' centres and outward normals in every frame, world metres.
+
+    Args:
+        sample: its canonical object gives the normals (:func:`gaussian_normals`).
+        cloud: the canonical Gaussians.
+        part_of_gaussian: (N,) int part of each Gaussian (0 static).
+        part_transforms: (K + 1, T, 4, 4) Stage I transforms, part 0 the identity.
+        indices: (Q,) the Gaussians wanted.
+
+    Returns:
+        points (T, Q, 3) and unit normals (T, Q, 3).
+    """
+    from arthoi_bench.methods.arthoi.object_gaussians import posed_means
+
+    part = np.asarray(part_of_gaussian, dtype=np.int64)
+    transforms = np.asarray(part_transforms)
+    n_frames = transforms.shape[1]
+    points = np.stack([posed_means(cloud.means, part, transforms[1:, t])[indices] for t in range(n_frames)])
+    canonical = gaussian_normals(sample, cloud)[indices]
+    labels = part[indices]
+    normals = np.repeat(canonical[None], n_frames, axis=0)
+    for k in range(1, transforms.shape[0]):
+        on_part = labels == k
+        normals[:, on_part] = np.einsum("tij,qj->tqi", transforms[k, :, :3, :3], canonical[on_part])
+    return points, normals
 
 
 def human_contact_targets(
@@ -285,26 +323,20 @@ def run_human_stage(
     Raises:
         ValidationError: the sample has no pose prior or no human masks.
     """
-    from arthoi_bench.methods.arthoi.object_gaussians import posed_means
-
     setup = prepare_human(sample, part_of_gaussian, config, rng, human_gaussians, collision_points, backend)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(sample, setup, cloud, part, transforms, backend)
     collision = normals = None
-    if len(setup.collision_gaussians):
-        # L_c's object points (and normals) per frame, posed once (Stage II reads them every iteration).
-        collision = np.stack([
-            posed_means(cloud.means, part, transforms[1:, t])[setup.collision_gaussians]
-            for t in range(sample.n_frames)
-        ])  # fmt: skip
-        if config.collision_signed:
-            canonical = gaussian_normals(sample, cloud)[setup.collision_gaussians]
-            labels = part[setup.collision_gaussians]
-            normals = np.repeat(canonical[None], sample.n_frames, axis=0)
-            for k in range(1, transforms.shape[0]):
-                on_part = labels == k
-                normals[:, on_part] = np.einsum("tij,qj->tqi", transforms[k, :, :3, :3], canonical[on_part])
+    if len(setup.collision_gaussians):  # L_c's points (and normals) per frame, posed once
+        collision, normals = posed_surface(sample, cloud, part, transforms, setup.collision_gaussians)
+        normals = normals if config.collision_signed else None
+    surface = surface_normals = None
+    if config.collision_body:  # every Gaussian, whether or not anything moves
+        if config.collision_signed and len(setup.collision_gaussians):
+            surface, surface_normals = collision, normals  # the same points
+        else:
+            surface, surface_normals = posed_surface(sample, cloud, part, transforms, np.arange(len(part)))
 
     def object_points(t: int) -> np.ndarray:
         return collision[t]
@@ -319,6 +351,9 @@ def run_human_stage(
         foot_contacts=setup.foot_contacts, hand_vertices=setup.hands,
         object_points=object_points if collision is not None else None,
         object_normals=object_normals if normals is not None else None, render_loss=setup.render_loss,
+        body_vertices=setup.others if surface is not None else None,
+        surface_points=None if surface is None else surface.__getitem__,
+        surface_normals=None if surface_normals is None else surface_normals.__getitem__,
     )  # fmt: skip
     refined, curve = run_stage2(problem, config)
     motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))

@@ -182,6 +182,11 @@ class ArthoiConfig(StageOptions):
         metadata={"help": "Stage II: L_c pushes hand vertices behind any object surface back out along its "
                   "normal (default: the paper's unsigned hinge on moving-part points; docs/arthoi.md)"},
     )  # fmt: skip
+    collision_body: bool = field(
+        default=False,
+        metadata={"help": "Stage II: L_c also pushes the rest of the body out of every object part (signed; "
+                  "beyond the paper; docs/arthoi.md)"},
+    )  # fmt: skip
     joint_opt: bool = field(
         default=False,
         metadata={"help": "optimise object and human together in one stage (the paper's joint_opt ablation)"},
@@ -232,7 +237,7 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         iterations=config.human_iterations, batch_frames=config.human_batch_frames, lambda_k=config.lambda_k,
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
         lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
-        collision_signed=config.collision_signed, seed=seed,
+        collision_signed=config.collision_signed, collision_body=config.collision_body, seed=seed,
     )  # fmt: skip
 
 

@@ -442,6 +442,15 @@ class Stage2Config:
         default=0.0,
         metadata={"help": "signed L_c: vertices closer than this in front of the surface count too, metres"},
     )
+    collision_body: bool = field(
+        default=False,
+        metadata={"help": "L_c also on the rest of the body: a non-hand vertex behind any object surface "
+                  "is pushed back out along its normal (signed form, all parts; beyond the paper; not in "
+                  "joint_opt)"},
+    )  # fmt: skip
+    collision_body_reach_m: float = field(
+        default=0.10, metadata={"help": "collision_body: object points within this of a vertex count, metres"}
+    )
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -533,6 +542,9 @@ class Stage2Problem:
         object_points: t ↦ (Q, 3) object surface points at frame t (for L_c), or None.
         object_normals: t ↦ (Q, 3) their outward normals (the signed L_c), or None.
         render_loss: ``render_loss(vertices (B, V, 3), frames (B,)) → scalar`` (L_r^h), or None.
+        body_vertices: (V_b,) the other body vertices (``collision_body``), or None.
+        surface_points: t ↦ (S, 3) every object Gaussian at frame t (``collision_body``), or None.
+        surface_normals: t ↦ (S, 3) their outward normals, or None.
     """
 
     body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
@@ -545,6 +557,9 @@ class Stage2Problem:
     object_points: Callable[[int], np.ndarray] | None = None
     object_normals: Callable[[int], np.ndarray] | None = None
     render_loss: Callable[[Tensor, Tensor], Tensor] | None = None
+    body_vertices: np.ndarray | None = None
+    surface_points: Callable[[int], np.ndarray] | None = None
+    surface_normals: Callable[[int], np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -599,7 +614,8 @@ def human_window_loss(
             None: ``problem.object_normals``).
 
     Returns:
-        ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar.
+        ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar (``collision_body``: L_c
+        adds the signed term of the other body vertices against ``problem.surface_points``).
     """
     import torch
 
@@ -632,6 +648,16 @@ def human_window_loss(
         else:
             collision = collision_loss(hands, object_points, config.collision_delta_m)
         loss = loss + config.lambda_c * collision
+    if config.collision_body and problem.surface_points is not None and problem.surface_normals is not None:
+        if problem.body_vertices is not None and len(problem.body_vertices):
+            surface = torch.stack([torch.as_tensor(problem.surface_points(int(t))) for t in frames])
+            normals = torch.stack([torch.as_tensor(problem.surface_normals(int(t))) for t in frames])
+            body = vertices[:, torch.as_tensor(np.asarray(problem.body_vertices, dtype=np.int64))]
+            loss = loss + config.lambda_c * signed_collision_loss(
+                body, surface.to(body.dtype), normals.to(body.dtype), config.collision_clearance_m,
+                config.collision_body_reach_m,
+                config.collision_footprint_m if config.collision_footprint_m > 0 else None,
+            )  # fmt: skip
     if config.use_Lr and problem.render_loss is not None:
         loss = loss + config.lambda_r * problem.render_loss(vertices, torch.as_tensor(frames))
     return loss
