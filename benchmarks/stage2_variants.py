@@ -6,7 +6,8 @@ reads back; point it at a folder of your own); then each variant runs Stage II o
 run's generator, not its exact stream) and the toolkit's metrics score the result against the sample's
 ground truth. Variants: ``prior`` (the pose
 prior unchanged), ``unsigned`` (the paper's L_c, the default), ``signed`` (``collision_signed``),
-``signed-nofootprint``. Any ``-o key=value`` applies to every variant.
+``signed-nofootprint``, ``body`` (the paper's L_c on the hands and ``collision_body`` on the rest of the
+body), ``signed-body`` (both). Any ``-o key=value`` applies to every variant.
 
     python benchmarks/stage2_variants.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache \\
         --variants prior,unsigned,signed
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-VARIANTS = ("prior", "unsigned", "signed", "signed-nofootprint")
+VARIANTS = ("prior", "unsigned", "signed", "signed-nofootprint", "body", "signed-body")
 
 
 def _stage1(sample, seed: int):  # noqa: ANN001, ANN202 - script helper
@@ -98,7 +99,9 @@ def main() -> None:
                 motion = HumanMotion(prior.body_model, dict(prior.params), dict(prior.constants))
             else:
                 s2 = stage2_config(config, stage1["stage2_seed"])
-                s2 = dataclasses.replace(s2, collision_signed=variant.startswith("signed"))
+                s2 = dataclasses.replace(
+                    s2, collision_signed=variant.startswith("signed"), collision_body=variant.endswith("body")
+                )
                 if variant == "signed-nofootprint":
                     s2 = dataclasses.replace(s2, collision_footprint_m=0.0)
                 motion = run_human_stage(

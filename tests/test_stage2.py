@@ -348,3 +348,23 @@ def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:
     for t, target in zip(out.frames, out.targets, strict=True):
         surface = dynamic(int(t))
         assert np.linalg.norm(surface - target, axis=1).min() < 0.011  # on the door, 1 cm toward the camera
+
+
+def test_posed_surface_moves_points_and_normals_with_their_part() -> None:
+    """Part 1 turned 90° about z through the origin in frame 1: its point and normal turn, the base's stay."""
+    from types import SimpleNamespace
+
+    from arthoi_bench.methods.arthoi.human_stage import posed_surface
+
+    normals = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    sample = SimpleNamespace(canonical_object=SimpleNamespace(point_normals=normals))
+    cloud = SimpleNamespace(means=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [2.0, 0.0, 0.0]]),
+                            point_index=np.array([0, 1, 2]))  # fmt: skip
+    part = np.array([1, 0, 1])
+    transforms = np.tile(np.eye(4), (2, 2, 1, 1))
+    transforms[1, 1] = revolute_transform(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.pi / 2)
+    points, turned = posed_surface(sample, cloud, part, transforms, np.array([0, 1]))
+    assert points.shape == turned.shape == (2, 2, 3)
+    np.testing.assert_allclose(points[0], cloud.means[:2], atol=1e-12)
+    np.testing.assert_allclose(points[1], [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(turned[1], [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
