@@ -91,6 +91,21 @@ def test_ablations_set_the_intended_flags() -> None:
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 
 
+def test_collision_body_with_joint_opt_is_refused_before_any_work(
+    short_sample: Sample, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import arthoi_bench.methods.arthoi.flow_segmentation as segmentation
+    from arthoi_bench.api.errors import UserError
+
+    def no_segmentation(*args: object, **kwargs: object) -> None:
+        raise AssertionError("segmentation ran before the options were checked")
+
+    monkeypatch.setattr(segmentation, "segment_parts", no_segmentation)
+    config = ARTHOI.resolve_config("joint_opt", {"collision_body": "true"})
+    with pytest.raises(UserError, match="collision_body is not available with joint_opt"):
+        ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
+
+
 def test_spec_modules_import_no_torch() -> None:
     code = (
         "import sys, arthoi_bench.methods.arthoi.method, arthoi_bench.methods.baselines.rigid; "

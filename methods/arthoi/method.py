@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from arthoi_bench.api.errors import UserError
 from arthoi_bench.api.method import Ablation, MethodSpec, RunContext
 from arthoi_bench.api.result import HOIResult, HumanMotion, JointEstimate, ObjectMotion
 from arthoi_bench.api.sample import Sample
@@ -623,6 +624,11 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     """
     from arthoi_bench.methods.arthoi.flow_segmentation import FlowSegmentationConfig, segment_parts
 
+    if config.joint_opt and config.collision_body:
+        raise UserError(
+            "arthoi: option collision_body is not available with joint_opt (its L_c surfaces move with the "
+            "object being optimised); use one or the other"
+        )
     start = time.perf_counter()
     timings: dict[str, float] = {}
 
