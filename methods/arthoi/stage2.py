@@ -571,17 +571,20 @@ class HumanLossTensors:
     targets: Tensor
     hands: Tensor
     feet: Mapping[str, Tensor]
+    body: Tensor
 
     @classmethod
     def of(cls, problem: Stage2Problem) -> HumanLossTensors:
-        """Convert ``problem``'s targets, hand and foot vertex sets."""
+        """Convert ``problem``'s targets, hand, foot and other body vertex sets (``body``: empty if None)."""
         import torch
 
+        body = np.zeros(0, dtype=np.int64) if problem.body_vertices is None else problem.body_vertices
         return cls(
             torch.as_tensor(problem.targets.frames), torch.as_tensor(problem.targets.joints),
             torch.as_tensor(problem.targets.targets),
             torch.as_tensor(np.asarray(problem.hand_vertices, dtype=np.int64)),
             {k: torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in problem.foot_vertices.items()},
+            torch.as_tensor(np.asarray(body, dtype=np.int64)),
         )  # fmt: skip
 
 
@@ -649,10 +652,10 @@ def human_window_loss(
             collision = collision_loss(hands, object_points, config.collision_delta_m)
         loss = loss + config.lambda_c * collision
     if config.collision_body and problem.surface_points is not None and problem.surface_normals is not None:
-        if problem.body_vertices is not None and len(problem.body_vertices):
+        if len(tensors.body):
             surface = torch.stack([torch.as_tensor(problem.surface_points(int(t))) for t in frames])
             normals = torch.stack([torch.as_tensor(problem.surface_normals(int(t))) for t in frames])
-            body = vertices[:, torch.as_tensor(np.asarray(problem.body_vertices, dtype=np.int64))]
+            body = vertices[:, tensors.body]
             loss = loss + config.lambda_c * signed_collision_loss(
                 body, surface.to(body.dtype), normals.to(body.dtype), config.collision_clearance_m,
                 config.collision_body_reach_m,
