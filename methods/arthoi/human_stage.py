@@ -338,19 +338,13 @@ def run_human_stage(
         else:
             surface, surface_normals = posed_surface(sample, cloud, part, transforms, np.arange(len(part)))
 
-    def object_points(t: int) -> np.ndarray:
-        return collision[t]
-
-    def object_normals(t: int) -> np.ndarray:
-        return normals[t]
-
     prior = sample.pose_prior
     problem = Stage2Problem(
         body=setup.body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
         root_names=setup.root_names, targets=targets, foot_vertices=setup.feet,
         foot_contacts=setup.foot_contacts, hand_vertices=setup.hands,
-        object_points=object_points if collision is not None else None,
-        object_normals=object_normals if normals is not None else None, render_loss=setup.render_loss,
+        object_points=None if collision is None else collision.__getitem__,
+        object_normals=None if normals is None else normals.__getitem__, render_loss=setup.render_loss,
         body_vertices=setup.others if surface is not None else None,
         surface_points=None if surface is None else surface.__getitem__,
         surface_normals=None if surface_normals is None else surface_normals.__getitem__,
