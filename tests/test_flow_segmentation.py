@@ -484,3 +484,90 @@ def test_moves_as_one_body_tells_a_pushed_box_from_a_door_on_its_frame() -> None
     keep = dynamic | static
     assert not moves_as_one_body(points[keep], end[keep], dynamic[keep], K)
     assert moves_as_one_body(points[keep], end[keep], dynamic[keep], K, min_motion_ratio=0.0)  # what 3D says
+
+
+def test_surface_regions_cut_a_box_into_its_visible_faces() -> None:
+    """A cube seen from a corner direction shows three faces: three regions, split at the edges."""
+    import trimesh
+
+    from arthoi_bench.methods.arthoi.flow_segmentation import surface_regions
+    from arthoi_bench.render.raycast import look_at
+
+    box = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
+    world2cam = look_at(np.array([1.2, -1.4, 1.0]), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    camera = SimpleNamespace(K=np.array([[120.0, 0, 47.5], [0, 120.0, 35.5], [0, 0, 1]]), world2cam=world2cam,
+                             width=96, height=72)  # fmt: skip
+    regions = surface_regions(box.vertices, box.faces, camera)
+    sizes = np.bincount(regions.ravel())[1:]
+    big = sizes[sizes > 50]
+    assert len(big) == 3, sizes  # one region per visible face (its two triangles are coplanar)
+    assert big.min() > 0.1 * big.sum()
+    # Crease pixels (0) separate the faces: no two 4-neighbours carry different non-zero regions.
+    for a, b in ((regions[:, :-1], regions[:, 1:]), (regions[:-1], regions[1:])):
+        assert not ((a > 0) & (b > 0) & (a != b)).any()
+    # Without a crease angle that the cube's 90° edges exceed, the faces merge into one region.
+    merged = surface_regions(box.vertices, box.faces, camera, crease_deg=95.0)
+    assert len(np.unique(merged[merged > 0])) == 1
+
+
+def test_rigid_track_votes_tell_moving_static_and_dragged_tracks() -> None:
+    from arthoi_bench.geometry.rotations import revolute_transform
+    from arthoi_bench.methods.arthoi.flow_segmentation import rigid_track_votes
+
+    rng = np.random.default_rng(1)
+    K = np.array([[200.0, 0.0, 96.0], [0.0, 200.0, 72.0], [0.0, 0.0, 1.0]])
+    door = np.column_stack([rng.uniform(0.0, 0.4, 60), rng.uniform(-0.3, 0.3, 60), np.full(60, 2.0)])
+    body = np.column_stack([rng.uniform(-0.4, 0.0, 40), rng.uniform(-0.3, 0.3, 40), np.full(40, 2.0)])
+    # A side panel the door sweeps over: its tracks are dragged 8 px to the right, not by the door's pose.
+    side = np.column_stack([np.full(20, 0.45), rng.uniform(-0.3, 0.3, 20), rng.uniform(2.0, 2.3, 20)])
+    axis = np.array([0.0, 0.6, 0.8])  # a turn the image shows (0.4 m from the axis: about 20 px)
+    pose = revolute_transform(axis, np.array([0.0, 0.0, 2.0]), np.radians(20.0))
+    starts = np.concatenate([door, body, side])
+    ends = np.concatenate([
+        _project_cam(door @ pose[:3, :3].T + pose[:3, 3], K), _project_cam(body, K),
+        _project_cam(side, K) + [8.0, 0.0],
+    ]) + rng.normal(0, 0.3, (120, 2))  # fmt: skip
+    labels = classify_motion(np.linalg.norm(ends - _project_cam(starts, K), axis=1))
+    groups = np.where(labels == DYNAMIC, 1, 0)
+    votes = rigid_track_votes(starts, ends, labels, groups, K)
+    door_votes, body_votes, side_votes = votes[:60], votes[60:100], votes[100:]
+    moving = labels[:60] == DYNAMIC
+    assert moving.sum() >= 40 and (door_votes[moving] == 1).mean() > 0.95
+    near_hinge = labels[:60] == AMBIGUOUS
+    assert near_hinge.any() and (door_votes[near_hinge] == -1).all()  # ambiguous tracks do not vote
+    assert (body_votes == 0).all()
+    assert (labels[100:] == DYNAMIC).all() and (side_votes == 0).all()  # dragged, not rigid: static body
+    unknown = starts.copy()
+    unknown[:5] = np.nan
+    assert (rigid_track_votes(unknown, ends, labels, groups, K)[:5] == -1).all()
+    assert (rigid_track_votes(starts, ends, labels, np.zeros(120, int), K)[labels == DYNAMIC] == 0).all()
+
+
+def test_region_veto_takes_away_regions_the_votes_reject_and_never_adds() -> None:
+    from arthoi_bench.methods.arthoi.flow_segmentation import region_veto
+
+    regions = np.zeros((20, 30), dtype=np.int32)
+    regions[:, :10], regions[:, 10:20], regions[:, 20:] = 1, 2, 3
+    part1 = np.zeros((20, 30), dtype=bool)
+    part1[:, 5:25] = True  # over regions 1, 2 and 3
+    part2 = np.zeros((20, 30), dtype=bool)
+    part2[:, 25:] = True
+    pixels, votes = [], []
+
+    def add(region: int, vote: int, n: int) -> None:
+        for i in range(n):
+            pixels.append((10 * (region - 1) + 1 + i % 8, 1 + i))
+            votes.append(vote)
+
+    add(1, 0, 6)  # region 1: six static votes -> leaves part 1
+    add(2, 1, 4), add(2, 0, 4)  # region 2: half for part 1 -> stays
+    add(3, 2, 9), add(3, 0, 4), add(3, 1, 2)  # region 3: part 2's votes count for neither; 2 of 6 stays
+    masks, removed = region_veto([part1, part2], regions, np.array(pixels, float), np.array(votes))
+    assert not masks[0][:, :10].any() and masks[0][:, 10:20].all() and masks[0][:, 20:25].all()
+    assert removed == 5 * 20
+    np.testing.assert_array_equal(masks[1], part2)  # 9 of 13 votes for it: kept, and nothing was added
+    # Too few votes decide nothing; a stricter share takes region 3 from part 1 too.
+    few, _ = region_veto([part1], regions, np.array(pixels, float)[:4], np.array(votes)[:4])
+    np.testing.assert_array_equal(few[0], part1)
+    strict, _ = region_veto([part1], regions, np.array(pixels, float), np.array(votes), min_share=0.6)
+    assert not strict[0][:, 20:].any() and not strict[0][:, 10:20].any()

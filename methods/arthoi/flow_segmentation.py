@@ -7,6 +7,9 @@ The chain, one function per stage, each usable on its own:
 3. :func:`kmeans_prompts` — k-means centres of the dynamic / static points → positive / negative prompts.
 4. a :class:`~arthoi_bench.methods.arthoi.prompt_segmenter.PromptSegmenter` run on
 5. :func:`render_canonical` — the canonical object rendered alone (no human occluding it).
+   Then the *region veto* (beyond the paper): :func:`surface_regions` cuts the render into smooth
+   faces, :func:`rigid_track_votes` asks each track which part its motion fits, and
+   :func:`region_veto` takes from a part's mask the faces whose tracks do not move with it.
 6. :func:`backproject_mask` — splatting-style influence of mask pixels on Gaussians → scores s_d, s_s.
 7. :func:`refine_connectivity` — largest kNN-connected component of each set, the rest reassigned.
 8. :func:`binding_pairs` — quasi-static dynamic Gaussians bound to their nearest static Gaussian.
@@ -50,9 +53,12 @@ __all__ = [
     "kmeans_prompts",
     "local_spacing",
     "refine_connectivity",
+    "region_veto",
     "render_canonical",
+    "rigid_track_votes",
     "segment_parts",
     "select_frames",
+    "surface_regions",
     "visible_from_depth",
 ]
 
@@ -493,6 +499,161 @@ def binding_pairs(
     return np.stack([gaussians[bound], static[nearest[bound]]], axis=1).astype(np.int64)
 
 
+# ------------------------------------------------------------------------------ 4b. region veto
+def surface_regions(
+    vertices: np.ndarray, faces: np.ndarray, camera: Any, crease_deg: float = 30.0
+) -> np.ndarray:
+    """Smooth surface regions of a mesh as the camera sees it: its faces, cut at creases.
+
+    One ray per pixel centre; each pixel gets the normal of the face it hits. Two 4-neighbouring
+    pixels whose normals differ by more than ``crease_deg`` lie on a crease (a box's edge, a door's
+    rim); the connected components of the object's pixels that are on no crease are the regions.
+
+    Args:
+        vertices: (V, 3) mesh vertices, world, metres.
+        faces: (F, 3) int triangles.
+        camera: the sample's camera (``K``, ``world2cam``, ``width``, ``height``).
+        crease_deg: smallest normal change of a crease, degrees.
+
+    Returns:
+        (H, W) int32 region per pixel, 1 … R; 0 where no surface is hit or on a crease.
+    """
+    import trimesh
+    from scipy import ndimage
+
+    from arthoi_bench.render.raycast import PinholeCamera, camera_rays
+
+    width, height = int(camera.width), int(camera.height)
+    mesh = trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64), process=False)
+    origins, directions = camera_rays(PinholeCamera(camera.K, camera.world2cam, width, height), 1)
+    face = mesh.ray.intersects_first(origins, directions).reshape(height, width)
+    hit = face >= 0
+    hit_normals = np.array(mesh.face_normals[face[hit]])
+    away = np.einsum("ij,ij->i", hit_normals, directions.reshape(height, width, 3)[hit]) > 0
+    hit_normals[away] *= -1  # two-sided: every normal faces the camera
+    normals = np.zeros((height, width, 3))
+    normals[hit] = hit_normals
+    crease = np.zeros((height, width), dtype=bool)
+    limit = np.cos(np.radians(crease_deg))
+    for dr, dc in ((0, 1), (1, 0)):
+        a, b = normals[: height - dr, : width - dc], normals[dr:, dc:]
+        both = hit[: height - dr, : width - dc] & hit[dr:, dc:]
+        edge = both & (np.einsum("ijk,ijk->ij", a, b) < limit)
+        crease[: height - dr, : width - dc] |= edge
+        crease[dr:, dc:] |= edge
+    regions, _ = ndimage.label(hit & ~crease)
+    return regions.astype(np.int32)
+
+
+def rigid_track_votes(
+    starts_cam: np.ndarray,
+    ends: np.ndarray,
+    labels: np.ndarray,
+    groups: np.ndarray,
+    K: np.ndarray,
+    inlier_px: float = 3.0,
+    seed: int = 0,
+) -> np.ndarray:
+    """Which part each tracked point's motion says it is on: a moving part, the static body, or neither.
+
+    Each motion group's pose is fitted (PnP RANSAC, then refined on its inliers) to its own tracks.
+    A *dynamic* track that some group's pose predicts within ``inlier_px`` votes for the group whose
+    pose predicts it best; a *static* track (``labels == STATIC``), or a dynamic one that no
+    pose predicts (a static surface the part sweeps over drags its tracks along without moving
+    rigidly with it), votes for the static body; ambiguous tracks do not vote.
+
+    Args:
+        starts_cam: (N, 3) frame-0 points in the camera frame, metres (NaN: not liftable, no vote).
+        ends: (N, 2) their pixels in the target frame.
+        labels: (N,) motion labels of :func:`classify_motion`.
+        groups: (N,) motion group 1 … K of the dynamic tracks (:func:`motion_groups`), 0 elsewhere.
+        K: (3, 3) intrinsics.
+        inlier_px: reprojection distance of a rigid inlier, pixels.
+        seed: RANSAC seed.
+
+    Returns:
+        (N,) int vote: k ≥ 1 for moving part k, 0 for the static body, −1 for none.
+    """
+    import cv2
+
+    starts_cam = np.asarray(starts_cam, dtype=np.float64).reshape(-1, 3)
+    ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+    labels = np.asarray(labels).reshape(-1)
+    groups = np.asarray(groups, dtype=np.int64).reshape(-1)
+    known = np.isfinite(starts_cam).all(axis=1) & np.isfinite(ends).all(axis=1)
+    votes = np.full(len(labels), -1, dtype=np.int64)
+    errors = []
+    for group in range(1, int(groups.max(initial=0)) + 1):
+        members = np.flatnonzero(known & (groups == group) & (labels == DYNAMIC))
+        pose, inliers = pnp_ransac(starts_cam[members], ends[members], K, inlier_px, seed)
+        error = np.full(len(labels), np.inf)
+        if pose is not None:
+            pose = pnp_refit(starts_cam[members[inliers]], ends[members[inliers]], K, pose)
+            projected, _ = cv2.projectPoints(starts_cam[known], pose[0], pose[1], K, None)
+            error[known] = np.linalg.norm(projected.reshape(-1, 2) - ends[known], axis=1)
+        errors.append(error)
+    dynamic = known & (labels == DYNAMIC)
+    votes[known & (labels == STATIC)] = 0
+    if errors:
+        errors_k = np.stack(errors, axis=1)
+        best = np.argmin(errors_k, axis=1)
+        rigid = errors_k[np.arange(len(labels)), best] <= inlier_px
+        votes[dynamic & rigid] = best[dynamic & rigid] + 1
+        votes[dynamic & ~rigid] = 0
+    else:
+        votes[dynamic] = 0
+    return votes
+
+
+def region_veto(
+    part_masks: list[np.ndarray],
+    regions: np.ndarray,
+    track_pixels: np.ndarray,
+    votes: np.ndarray,
+    min_votes: int = 5,
+    min_share: float = 1.0 / 3.0,
+) -> tuple[list[np.ndarray], int]:
+    """Take from each part's mask the surface regions whose tracks say they do not move with it.
+
+    For part k and region R the votes are those of the tracks whose frame-0 pixel lies in R: for part
+    k, and against it (the static body's votes; other parts' votes count for neither). With at least
+    ``min_votes`` votes and part k's share below ``min_share``, R leaves part k's mask. Regions are only
+    taken away, never added: a region can hold a part and a coplanar strip of the body (a door in its
+    frame), and the segmenter's outline is kept inside it.
+
+    Args:
+        part_masks: K (H, W) bool masks, one per moving part (part k + 1 is ``part_masks[k]``).
+        regions: (H, W) int regions of :func:`surface_regions` (0: none).
+        track_pixels: (N, 2) frame-0 pixels (u, v) of the tracks; NaN for none.
+        votes: (N,) votes of :func:`rigid_track_votes`.
+        min_votes: smallest vote count that decides a region.
+        min_share: a region stays in part k's mask when part k has at least this share of its votes.
+
+    Returns:
+        The new masks and the number of pixels taken away.
+    """
+    height, width = regions.shape
+    pixels = np.asarray(track_pixels, dtype=np.float64).reshape(-1, 2)
+    known = np.isfinite(pixels).all(axis=1)
+    cols = np.clip(np.rint(np.nan_to_num(pixels[:, 0])).astype(np.int64), 0, width - 1)
+    rows = np.clip(np.rint(np.nan_to_num(pixels[:, 1])).astype(np.int64), 0, height - 1)
+    track_region = np.where(known, regions[rows, cols], 0)
+    result, removed = [], 0
+    for k, mask in enumerate(part_masks, start=1):
+        mask = mask.copy()
+        for region in np.unique(regions[mask]):
+            if region == 0:
+                continue
+            here = track_region == region
+            for_part, against = int((here & (votes == k)).sum()), int((here & (votes == 0)).sum())
+            if for_part + against >= min_votes and for_part < min_share * (for_part + against):
+                taken = mask & (regions == region)
+                removed += int(taken.sum())
+                mask &= ~taken
+        result.append(mask)
+    return result, removed
+
+
 # ------------------------------------------------------------------------------ 8b. change veto
 def unchanged_pixels(
     video: np.ndarray,
@@ -864,6 +1025,14 @@ class FlowSegmentationConfig:
         binding_min_px: smallest quasi-static threshold, pixels.
         binding_radius: binding radius r, metres.
         match_px: a tracked point maps to the nearest visible Gaussian within this distance, pixels.
+        region_veto: the segmenter's mask of each part loses the smooth surface regions (the canonical
+            mesh's faces as the camera sees them, cut at creases: :func:`surface_regions`) whose tracks
+            say they do not move rigidly with the part (:func:`rigid_track_votes`,
+            :func:`region_veto`; beyond the paper: the classical segmenter grows over a box's other
+            faces where they share the part's texture).
+        region_crease_deg: normal change of a crease between regions, degrees.
+        region_min_votes: tracks a region needs before its votes count.
+        region_min_share: a region stays in a part's mask with at least this share of its votes.
         change_veto: pixels of the segmenter's dynamic mask that never change colour through the video
             (:func:`unchanged_pixels`) are static (beyond the paper: the classical segmenter grows over
             similarly textured static surfaces).
@@ -902,6 +1071,10 @@ class FlowSegmentationConfig:
     binding_min_px: float = 1.0
     binding_radius: float = 0.05
     match_px: float = 1.5
+    region_veto: bool = True
+    region_crease_deg: float = 30.0
+    region_min_votes: int = 5
+    region_min_share: float = 1.0 / 3.0
     change_veto: bool = True
     change_threshold: float = 8.0
     change_min_frames: int = 3
@@ -1096,6 +1269,21 @@ def segment_parts(
             for k in range(n_parts):
                 part_masks[k][rows, cols] = owner == k
         dynamic_mask = np.any(part_masks, axis=0)
+    n_region_vetoed = 0
+    if config.region_veto:
+        liftable = known0 & visible[0] & visible[-1] & (depth0 > 0)
+        starts_all = np.full((len(points), 3), np.nan)
+        starts_all[liftable] = backproject_pixels(points0[liftable], depth0[liftable], camera.K, np.eye(4))
+        votes = rigid_track_votes(
+            starts_all, np.where(visible[-1][:, None], tracks[-1], np.nan), labels, track_group, camera.K,
+            config.group_inlier_px, seed=config.seed,
+        )  # fmt: skip
+        regions = surface_regions(canonical.vertices, canonical.faces, camera, config.region_crease_deg)
+        part_masks, n_region_vetoed = region_veto(
+            list(part_masks), regions, np.where(known0[:, None], points0, np.nan), votes,
+            config.region_min_votes, config.region_min_share,
+        )  # fmt: skip
+        dynamic_mask = np.any(part_masks, axis=0)
     n_vetoed = 0
     if config.change_veto:
         unchanged = unchanged_pixels(
@@ -1171,6 +1359,7 @@ def segment_parts(
         "render": render,
         "segmenter_path": segmenter_path,
         "n_vetoed_pixels": n_vetoed,
+        "n_region_vetoed_pixels": n_region_vetoed,
         "n_track_groups": n_parts,
         "track_group": track_group,
         "whole_body": False,
