@@ -405,6 +405,44 @@ def test_track_refresher_reseeds_a_part_whose_tracks_died(door_scene) -> None:  
     assert refresher.n_refreshed.tolist() == [1]
 
 
+def test_track_refresher_culls_tracks_far_from_their_gaussian(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.geometry.camera import project_points
+    from arthoi_bench.methods.arthoi.track_refresh import TrackRefresher
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
+    camera = sample.camera
+    on_door = np.flatnonzero((track_gaussians >= 0) & is_dynamic[np.maximum(track_gaussians, 0)])
+    # Exact tracks of the door's Gaussians under the true poses, then a third of them pushed 5 px off at
+    # frame 2 (and after), another third 1.5 px off.
+    exact = tracks.copy()
+    for t in range(len(gt)):
+        world = cloud.means[track_gaussians[on_door]] @ gt[t, :3, :3].T + gt[t, :3, 3]
+        exact[t, on_door], _ = project_points(world, camera.K, camera.world2cam)
+    far, near = on_door[0::3], on_door[1::3]
+    shifted = exact.copy()
+    shifted[2:, far] += [5.0, 0.0]
+    shifted[2:, near] += [0.0, 1.5]
+
+    def refresher(cull_px: float) -> TrackRefresher:
+        return TrackRefresher(
+            sample.video, sample.masks.object, camera.K, camera.world2cam, cloud, is_dynamic.astype(np.int64),
+            LucasKanadeTracker(win_size=7, levels=2), shifted, track_gaussians, n_points=60, fraction=0.0,
+            cull_px=cull_px,
+        )  # fmt: skip
+
+    culling = refresher(3.0)
+    culling(1, gt[None, 1])
+    assert culling.n_culled == 0  # nothing off at frame 1
+    culling(2, gt[None, 2])
+    assert culling.n_culled == len(far)
+    assert np.isnan(culling.tracks[3:, far]).all() and np.isfinite(culling.tracks[2, far]).all()
+    assert np.isfinite(culling.tracks[3:, near]).all()  # within 3 px: kept
+    keeping = refresher(0.0)  # off: the tracks stay as they were
+    keeping(2, gt[None, 2])
+    np.testing.assert_array_equal(keeping.tracks, shifted)
+
+
 def test_stage1_calls_refresh_after_every_frame_and_uses_its_tracks(door_scene) -> None:  # noqa: ANN001
     sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
     shifted = tracks + np.array([6.0, 0.0])  # tracks 6 px off: they must pull the estimate away

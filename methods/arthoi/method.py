@@ -100,6 +100,13 @@ class StageOptions:
         default=0.5, metadata={"help": "re-seed when a part keeps fewer than this fraction of its tracks"}
     )
     track_refresh_gap: int = field(default=5, metadata={"help": "frames between two re-seedings of a part"})
+    track_cull_px: float = field(
+        default=0.0,
+        metadata={
+            "help": "Stage I: after each frame, end a moving part's L_tr tracks lying further than this "
+            "from their Gaussian at the solved pose, pixels (0: keep them; re-seeding replaces them)"
+        },
+    )
     track_refresh_stride: int = field(
         default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
     )
@@ -399,6 +406,7 @@ def run_stage1_logged(
             loss_tracker(config, config.track_refresh_stride, sample.masks.human),
             binding.tracks, binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
             fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
+            cull_px=config.track_cull_px,
         )  # fmt: skip
     anchor = None
     if config.track_anchor and config.use_Ltr and binding.n_tracked:

@@ -27,6 +27,13 @@ hinge moves their points by 1.4–3 px (median), so a track error of 2 px is sev
 re-seeding binds at the lagging estimate (the error is about the hinge axis, an under-rotation, not off
 it). A depth-threshold visibility test was tried first and failed on the doors seen at a grazing angle.
 
+With ``cull_px`` > 0 the refresher also *ends* tracks (from t + 1 on) that lie further than ``cull_px``
+from their Gaussian's projection at the solved pose of frame t: frame-to-frame steps on a face that
+turns away drift without failing the forward–backward check (hinge cabinet, ground-truth part labels,
+frame 80: the re-seeded tracks of the far door lay a median 2.7 px from where the true pose puts their
+Gaussians), and under the robust L_tr such tracks still outvote the few good ones. Ended tracks thin the
+part out, so re-seeding replaces them with fresh ones.
+
 Frames: canonical = world at frame 0; a part pose maps canonical to world at t; the camera is static
 (``world2cam``), so a world point at frame t projects with the frame-0 camera.
 """
@@ -221,7 +228,10 @@ class TrackRefresher:
             under 0.015; on a surface seen with up to about nine centres per pixel, more than 0.02.
         backend: rasterizer backend of :func:`part_coverage`.
         min_distance_px: smallest distance between detected points, pixels.
-        n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part.
+        cull_px: after frame t, end the moving parts' tracks further than this from their Gaussian's
+            projection at the solved pose, pixels (0: never).
+        n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part;
+            ``n_culled``: tracks ended by ``cull_px``.
     """
 
     video: np.ndarray
@@ -240,6 +250,7 @@ class TrackRefresher:
     min_weight_px: float = 0.02
     min_distance_px: float = 2.0
     backend: str = "auto"
+    cull_px: float = 0.0
 
     def __post_init__(self) -> None:
         self.part_of_gaussian = np.asarray(self.part_of_gaussian, dtype=np.int64)
@@ -251,6 +262,7 @@ class TrackRefresher:
         self._last_seed = np.full(n_parts, -self.min_gap, dtype=np.int64)  # may re-seed at once
         self.n_refreshed = np.zeros(n_parts, dtype=np.int64)
         self.n_added = np.zeros(n_parts, dtype=np.int64)
+        self.n_culled = 0
 
     def _track_parts(self) -> np.ndarray:
         bound = self.track_gaussians >= 0
@@ -277,6 +289,8 @@ class TrackRefresher:
         n_frames = len(self.video)
         if t + 1 >= n_frames:
             return None
+        if self.cull_px > 0:
+            self._cull(t, poses)
         live = self.live_tracks(t + 1)
         thinned = live < self.fraction * self._baseline
         rested = t - self._last_seed >= self.min_gap
@@ -302,6 +316,19 @@ class TrackRefresher:
                 self.n_added[k - 1] += new
                 added = True
         return (self.tracks, self.track_gaussians) if added else None
+
+    def _cull(self, t: int, poses: np.ndarray) -> None:
+        """End, from t + 1 on, the moving parts' tracks that lie over ``cull_px`` from their Gaussian at t."""
+        part = self._track_parts()
+        alive = np.isfinite(self.tracks[t]).all(axis=1) & (part > 0)
+        if not alive.any():
+            return
+        rows = np.flatnonzero(alive)
+        means = posed_means(self.cloud.means, self.part_of_gaussian, poses)[self.track_gaussians[rows]]
+        uv, _ = project_points(means, self.K, self.world2cam)
+        far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
+        self.tracks[t + 1 :, rows[far]] = np.nan
+        self.n_culled += int(far.sum())
 
     def _seed(self, t: int, region: np.ndarray, uv: np.ndarray, candidates: np.ndarray) -> int:
         """Detect points in ``region`` at frame t, bind them to ``candidates``, track them on; how many."""
