@@ -101,10 +101,11 @@ class StageOptions:
     )
     track_refresh_gap: int = field(default=5, metadata={"help": "frames between two re-seedings of a part"})
     track_cull_px: float = field(
-        default=0.0,
+        default=3.0,
         metadata={
             "help": "Stage I: after each frame, end a moving part's L_tr tracks lying further than this "
-            "from their Gaussian at the solved pose, pixels (0: keep them; re-seeding replaces them)"
+            "from their Gaussian at the solved pose, pixels (0: keep them; re-seeding replaces them; "
+            "default: track_robust_px's scale, beyond which L_tr treats a track as an outlier)"
         },
     )
     track_refresh_stride: int = field(
