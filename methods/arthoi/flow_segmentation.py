@@ -499,7 +499,7 @@ def binding_pairs(
     return np.stack([gaussians[bound], static[nearest[bound]]], axis=1).astype(np.int64)
 
 
-# ------------------------------------------------------------------------------ 4b. region veto
+# ------------------------------------------------------------------------------ 5b. region veto
 def surface_regions(
     vertices: np.ndarray, faces: np.ndarray, camera: Any, crease_deg: float = 30.0
 ) -> np.ndarray:

@@ -104,8 +104,9 @@ class StageOptions:
         default=3.0,
         metadata={
             "help": "Stage I: after each frame, end a moving part's L_tr tracks lying further than this "
-            "from their Gaussian at the solved pose, pixels (0: keep them; re-seeding replaces them; "
-            "default: track_robust_px's scale, beyond which L_tr treats a track as an outlier)"
+            "from their Gaussian at the solved pose, pixels (0: keep them; needs track_refresh, whose "
+            "re-seeding replaces them; default: track_robust_px's scale, beyond which L_tr treats a "
+            "track as an outlier)"
         },
     )
     track_refresh_stride: int = field(
@@ -433,6 +434,7 @@ def run_stage1_logged(
     for k, result in enumerate(results):
         result.timings["tracks_refreshed"] = 0 if refresher is None else int(refresher.n_refreshed[k])
         result.timings["tracks_added"] = 0 if refresher is None else int(refresher.n_added[k])
+        result.timings["tracks_culled"] = 0 if refresher is None else int(refresher.n_culled[k])
         result.timings["anchor_targets"] = 0 if anchor is None else int(anchor.n_targets.sum())
     return results
 

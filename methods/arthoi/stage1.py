@@ -232,7 +232,8 @@ class Stage1Result:
         loss_curves: (T, iterations) total loss per iteration, NaN after early stopping (row 0 all NaN).
         timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run,
             ``colour_gain`` (T, 3) fitted gains (ones when off); :func:`run_stage1_logged` adds the
-            counters ``tracks_refreshed`` (re-seedings of the part's L_tr tracks) and ``tracks_added``.
+            counters ``tracks_refreshed`` (re-seedings of the part's L_tr tracks), ``tracks_added`` and
+            ``tracks_culled``.
     """
 
     part_transforms: np.ndarray

@@ -30,7 +30,7 @@ it). A depth-threshold visibility test was tried first and failed on the doors s
 With ``cull_px`` > 0 the refresher also *ends* tracks (from t + 1 on) that lie further than ``cull_px``
 from their Gaussian's projection at the solved pose of frame t: frame-to-frame steps on a face that
 turns away drift without failing the forward–backward check (hinge cabinet, ground-truth part labels,
-frame 80: the re-seeded tracks of the far door lay a median 2.7 px from where the true pose puts their
+frame 80: the far door's 238 re-seeded tracks lay a median 5.1 px from where the true pose puts their
 Gaussians), and under the robust L_tr such tracks still outvote the few good ones. Ended tracks thin the
 part out, so re-seeding replaces them with fresh ones.
 
@@ -231,7 +231,7 @@ class TrackRefresher:
         cull_px: after frame t, end the moving parts' tracks further than this from their Gaussian's
             projection at the solved pose, pixels (0: never).
         n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part;
-            ``n_culled``: tracks ended by ``cull_px``.
+            ``n_culled``: (K,) tracks ended by ``cull_px`` per part.
     """
 
     video: np.ndarray
@@ -262,7 +262,7 @@ class TrackRefresher:
         self._last_seed = np.full(n_parts, -self.min_gap, dtype=np.int64)  # may re-seed at once
         self.n_refreshed = np.zeros(n_parts, dtype=np.int64)
         self.n_added = np.zeros(n_parts, dtype=np.int64)
-        self.n_culled = 0
+        self.n_culled = np.zeros(n_parts, dtype=np.int64)
 
     def _track_parts(self) -> np.ndarray:
         bound = self.track_gaussians >= 0
@@ -328,7 +328,7 @@ class TrackRefresher:
         uv, _ = project_points(means, self.K, self.world2cam)
         far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
         self.tracks[t + 1 :, rows[far]] = np.nan
-        self.n_culled += int(far.sum())
+        np.add.at(self.n_culled, part[rows[far]] - 1, 1)
 
     def _seed(self, t: int, region: np.ndarray, uv: np.ndarray, candidates: np.ndarray) -> int:
         """Detect points in ``region`` at frame t, bind them to ``candidates``, track them on; how many."""
