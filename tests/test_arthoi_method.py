@@ -106,6 +106,28 @@ def test_collision_body_with_joint_opt_is_refused_before_any_work(
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
 
 
+@pytest.mark.parametrize("value", ["true", "false"])
+def test_region_veto_option_reaches_the_segmentation(
+    short_sample: Sample, monkeypatch: pytest.MonkeyPatch, value: str
+) -> None:
+    import arthoi_bench.methods.arthoi.flow_segmentation as segmentation
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(sample: object, config: segmentation.FlowSegmentationConfig, **kwargs: object) -> None:
+        seen.append(config.region_veto)
+        raise Stop
+
+    monkeypatch.setattr(segmentation, "segment_parts", capture)
+    config = ARTHOI.resolve_config(None, {"region_veto": value})
+    with pytest.raises(Stop):
+        ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
+    assert seen == [value == "true"]
+
+
 def test_spec_modules_import_no_torch() -> None:
     code = (
         "import sys, arthoi_bench.methods.arthoi.method, arthoi_bench.methods.baselines.rigid; "

@@ -129,6 +129,13 @@ class StageOptions:
     occluder_margin_px: float = field(
         default=3.0, metadata={"help": "tracks end within this many pixels of the human's mask"}
     )
+    region_veto: bool = field(
+        default=True,
+        metadata={
+            "help": "segmentation: a part's mask loses the smooth faces of the canonical render whose "
+            "tracks do not move rigidly with it (beyond the paper)"
+        },
+    )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     presolve_iterations: int = field(
         default=200,
@@ -647,7 +654,8 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     segmentation = segment_parts(
         sample,
         config=FlowSegmentationConfig(
-            occluder_aware=config.occluder_aware, occluder_margin_px=config.occluder_margin_px
+            occluder_aware=config.occluder_aware, occluder_margin_px=config.occluder_margin_px,
+            region_veto=config.region_veto,
         ),
     )
     timings["segmentation"] = time.perf_counter() - tic
