@@ -522,25 +522,32 @@ def test_rigid_track_votes_tell_moving_static_and_dragged_tracks() -> None:
     side = np.column_stack([np.full(20, 0.45), rng.uniform(-0.3, 0.3, 20), rng.uniform(2.0, 2.3, 20)])
     axis = np.array([0.0, 0.6, 0.8])  # a turn the image shows (0.4 m from the axis: about 20 px)
     pose = revolute_transform(axis, np.array([0.0, 0.0, 2.0]), np.radians(20.0))
-    starts = np.concatenate([door, body, side])
+    # Still points on the body right by the hinge line: the door's pose would barely move them either.
+    hinge = np.column_stack([rng.uniform(-0.02, 0.0, 5), rng.uniform(-0.02, 0.02, 5), np.full(5, 2.0)])
+    starts = np.concatenate([door, body, side, hinge])
     ends = np.concatenate([
         _project_cam(door @ pose[:3, :3].T + pose[:3, 3], K), _project_cam(body, K),
-        _project_cam(side, K) + [8.0, 0.0],
-    ]) + rng.normal(0, 0.3, (120, 2))  # fmt: skip
+        _project_cam(side, K) + [8.0, 0.0], _project_cam(hinge, K),
+    ]) + rng.normal(0, 0.3, (125, 2))  # fmt: skip
     labels = classify_motion(np.linalg.norm(ends - _project_cam(starts, K), axis=1))
     groups = np.where(labels == DYNAMIC, 1, 0)
     votes = rigid_track_votes(starts, ends, labels, groups, K)
-    door_votes, body_votes, side_votes = votes[:60], votes[60:100], votes[100:]
+    door_votes, body_votes, side_votes, hinge_votes = votes[:60], votes[60:100], votes[100:120], votes[120:]
     moving = labels[:60] == DYNAMIC
     assert moving.sum() >= 40 and (door_votes[moving] == 1).mean() > 0.95
     near_hinge = labels[:60] == AMBIGUOUS
     assert near_hinge.any() and (door_votes[near_hinge] == -1).all()  # ambiguous tracks do not vote
-    assert (body_votes == 0).all()
-    assert (labels[100:] == DYNAMIC).all() and (side_votes == 0).all()  # dragged, not rigid: static body
+    # The body's tracks vote for the body where the door's pose would have moved them; by the hinge line
+    # both explain a still point, and it does not vote.
+    turned = _project_cam(body @ pose[:3, :3].T + pose[:3, 3], K)
+    moved = np.linalg.norm(turned - _project_cam(body, K), axis=1)
+    assert (moved > 4.0).sum() >= 20 and (body_votes[moved > 4.0] == 0).all()
+    assert (labels[120:] == STATIC).all() and (hinge_votes == -1).all()
+    assert (labels[100:120] == DYNAMIC).all() and (side_votes == 0).all()  # dragged, not rigid: static body
     unknown = starts.copy()
     unknown[:5] = np.nan
     assert (rigid_track_votes(unknown, ends, labels, groups, K)[:5] == -1).all()
-    assert (rigid_track_votes(starts, ends, labels, np.zeros(120, int), K)[labels == DYNAMIC] == 0).all()
+    assert (rigid_track_votes(starts, ends, labels, np.zeros(125, int), K)[labels == DYNAMIC] == 0).all()
 
 
 def test_region_veto_takes_away_regions_the_votes_reject_and_never_adds() -> None:

@@ -558,9 +558,10 @@ def rigid_track_votes(
 
     Each motion group's pose is fitted (PnP RANSAC, then refined on its inliers) to its own tracks.
     A *dynamic* track that some group's pose predicts within ``inlier_px`` votes for the group whose
-    pose predicts it best; a *static* track (``labels == STATIC``), or a dynamic one that no
-    pose predicts (a static surface the part sweeps over drags its tracks along without moving
-    rigidly with it), votes for the static body; ambiguous tracks do not vote.
+    pose predicts it best; a dynamic one that no pose predicts (a static surface the part sweeps over
+    drags its tracks along without moving rigidly with it) votes for the static body, and so does a
+    *static* track (``labels == STATIC``) unless some part's pose predicts it too (a point near a
+    hinge stays still under either); ambiguous tracks do not vote.
 
     Args:
         starts_cam: (N, 3) frame-0 points in the camera frame, metres (NaN: not liftable, no vote).
@@ -592,16 +593,16 @@ def rigid_track_votes(
             projected, _ = cv2.projectPoints(starts_cam[known], pose[0], pose[1], K, None)
             error[known] = np.linalg.norm(projected.reshape(-1, 2) - ends[known], axis=1)
         errors.append(error)
-    dynamic = known & (labels == DYNAMIC)
-    votes[known & (labels == STATIC)] = 0
+    dynamic, static = known & (labels == DYNAMIC), known & (labels == STATIC)
     if errors:
         errors_k = np.stack(errors, axis=1)
         best = np.argmin(errors_k, axis=1)
         rigid = errors_k[np.arange(len(labels)), best] <= inlier_px
         votes[dynamic & rigid] = best[dynamic & rigid] + 1
         votes[dynamic & ~rigid] = 0
+        votes[static & ~rigid] = 0  # still, and a part's pose predicts it too (by a hinge): no vote
     else:
-        votes[dynamic] = 0
+        votes[dynamic | static] = 0
     return votes
 
 
