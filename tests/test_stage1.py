@@ -432,11 +432,11 @@ def test_track_refresher_culls_tracks_far_from_their_gaussian(door_scene) -> Non
         )  # fmt: skip
 
     culling = refresher(3.0)
-    culling(1, gt[None, 1])
-    assert culling.n_culled.tolist() == [0]  # nothing off at frame 1
-    culling(2, gt[None, 2])
-    assert culling.n_culled.tolist() == [len(far)]
+    assert culling(1, gt[None, 1]) is None and culling.n_culled.tolist() == [0]  # nothing off at frame 1
+    update = culling(2, gt[None, 2])
+    assert update is not None and update[0] is culling.tracks and culling.n_culled.tolist() == [len(far)]
     assert np.isnan(culling.tracks[3:, far]).all() and np.isfinite(culling.tracks[2, far]).all()
+    assert np.isfinite(shifted[3:, far]).all()  # the caller's array is left as it was
     assert np.isfinite(culling.tracks[3:, near]).all()  # within 3 px: kept
     keeping = refresher(0.0)  # off: the tracks stay as they were
     keeping(2, gt[None, 2])

@@ -30,7 +30,7 @@ it). A depth-threshold visibility test was tried first and failed on the doors s
 With ``cull_px`` > 0 the refresher also *ends* tracks (from t + 1 on) that lie further than ``cull_px``
 from their Gaussian's projection at the solved pose of frame t: frame-to-frame steps on a face that
 turns away drift without failing the forward–backward check (hinge cabinet, ground-truth part labels,
-frame 80: the far door's 238 re-seeded tracks lay a median 5.1 px from where the true pose puts their
+frame 80: door 2's 238 re-seeded tracks lay a median 5.1 px from where the true pose puts their
 Gaussians), and under the robust L_tr such tracks still outvote the few good ones. Ended tracks thin the
 part out, so re-seeding replaces them with fresh ones.
 
@@ -207,7 +207,8 @@ class TrackRefresher:
     """Re-seeds the L_tr tracks of a part when they thin out (see the module docstring).
 
     Call it after Stage I has solved frame t with the parts' poses at t; it returns the new track arrays
-    when it added tracks (the old ones first, unchanged), else None.
+    when it added tracks (the old ones first) or ended some, else None. It works on its own copy of the
+    tracks it was given.
 
     Attributes:
         video: (T, H, W, 3) uint8 frames.
@@ -255,7 +256,7 @@ class TrackRefresher:
     def __post_init__(self) -> None:
         self.part_of_gaussian = np.asarray(self.part_of_gaussian, dtype=np.int64)
         self.track_gaussians = np.asarray(self.track_gaussians, dtype=np.int64)
-        self.tracks = np.asarray(self.tracks, dtype=np.float64)
+        self.tracks = np.array(self.tracks, dtype=np.float64)  # a copy: culling writes into it
         n_parts = int(self.part_of_gaussian.max()) if len(self.part_of_gaussian) else 0
         part = self._track_parts()
         self._baseline = np.array([int((part == k).sum()) for k in range(1, n_parts + 1)])
@@ -289,14 +290,13 @@ class TrackRefresher:
         n_frames = len(self.video)
         if t + 1 >= n_frames:
             return None
-        if self.cull_px > 0:
-            self._cull(t, poses)
+        culled = self._cull(t, poses) if self.cull_px > 0 else 0
         live = self.live_tracks(t + 1)
         thinned = live < self.fraction * self._baseline
         rested = t - self._last_seed >= self.min_gap
         due = [int(k) for k in np.flatnonzero(thinned & rested) + 1]
         if not due:
-            return None
+            return (self.tracks, self.track_gaussians) if culled else None
         height, width = self.object_masks.shape[1:3]
         coverage = part_coverage(
             self.cloud, self.part_of_gaussian, poses, self.K, self.world2cam, width, height, self.backend
@@ -315,20 +315,21 @@ class TrackRefresher:
                 self.n_refreshed[k - 1] += 1
                 self.n_added[k - 1] += new
                 added = True
-        return (self.tracks, self.track_gaussians) if added else None
+        return (self.tracks, self.track_gaussians) if added or culled else None
 
-    def _cull(self, t: int, poses: np.ndarray) -> None:
-        """End, from t + 1 on, the moving parts' tracks that lie over ``cull_px`` from their Gaussian at t."""
+    def _cull(self, t: int, poses: np.ndarray) -> int:
+        """End, from t + 1 on, moving-part tracks over ``cull_px`` from their Gaussian at t; how many."""
         part = self._track_parts()
         alive = np.isfinite(self.tracks[t]).all(axis=1) & (part > 0)
         if not alive.any():
-            return
+            return 0
         rows = np.flatnonzero(alive)
         means = posed_means(self.cloud.means, self.part_of_gaussian, poses)[self.track_gaussians[rows]]
         uv, _ = project_points(means, self.K, self.world2cam)
         far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
         self.tracks[t + 1 :, rows[far]] = np.nan
         np.add.at(self.n_culled, part[rows[far]] - 1, 1)
+        return int(far.sum())
 
     def _seed(self, t: int, region: np.ndarray, uv: np.ndarray, candidates: np.ndarray) -> int:
         """Detect points in ``region`` at frame t, bind them to ``candidates``, track them on; how many."""
