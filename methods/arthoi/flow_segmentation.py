@@ -593,16 +593,15 @@ def rigid_track_votes(
             projected, _ = cv2.projectPoints(starts_cam[known], pose[0], pose[1], K, None)
             error[known] = np.linalg.norm(projected.reshape(-1, 2) - ends[known], axis=1)
         errors.append(error)
+    # (N, K) reprojection errors; with no group, an (N, 1) column no track is rigid under.
+    errors_k = np.stack(errors, axis=1) if errors else np.full((len(labels), 1), np.inf)
+    best = np.argmin(errors_k, axis=1)
+    rigid = errors_k[np.arange(len(labels)), best] <= inlier_px
     dynamic, static = known & (labels == DYNAMIC), known & (labels == STATIC)
-    if errors:
-        errors_k = np.stack(errors, axis=1)
-        best = np.argmin(errors_k, axis=1)
-        rigid = errors_k[np.arange(len(labels)), best] <= inlier_px
-        votes[dynamic & rigid] = best[dynamic & rigid] + 1
-        votes[dynamic & ~rigid] = 0
-        votes[static & ~rigid] = 0  # still, and a part's pose predicts it too (by a hinge): no vote
-    else:
-        votes[dynamic | static] = 0
+    votes[dynamic & rigid] = best[dynamic & rigid] + 1
+    # Not rigid under any part: the static body's. A still track a part's pose predicts too (by a
+    # hinge) stays without a vote.
+    votes[(dynamic | static) & ~rigid] = 0
     return votes
 
 
