@@ -7,7 +7,8 @@ run's generator, not its exact stream) and the toolkit's metrics score the resul
 ground truth. Variants: ``prior`` (the pose
 prior unchanged), ``unsigned`` (the paper's L_c, the default), ``signed`` (``collision_signed``),
 ``signed-nofootprint``, ``body`` (the paper's L_c on the hands and ``collision_body`` on the rest of the
-body), ``signed-body`` (both). Any ``-o key=value`` applies to every variant.
+body), ``signed-body`` (both). Any ``-o key=value`` applies to Stage I and every variant (a cache
+holds one Stage I: give each set of Stage I options its own ``--cache``).
 
     python benchmarks/stage2_variants.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache \\
         --variants prior,unsigned,signed
@@ -30,8 +31,8 @@ import numpy as np
 VARIANTS = ("prior", "unsigned", "signed", "signed-nofootprint", "body", "signed-body")
 
 
-def _stage1(sample, seed: int):  # noqa: ANN001, ANN202 - script helper
-    """Segmentation + Stage I of ``arthoi`` (Stage II skipped); returns its result and Stage II's inputs."""
+def _stage1(sample, seed: int, config):  # noqa: ANN001, ANN202 - script helper
+    """Segmentation + Stage I of ``arthoi`` under ``config`` (no Stage II); result and Stage II inputs."""
     import arthoi_bench.methods.arthoi.method as arthoi
     from arthoi_bench.runner import Context
 
@@ -44,7 +45,7 @@ def _stage1(sample, seed: int):  # noqa: ANN001, ANN202 - script helper
     arthoi._human_stage = capture
     try:
         ctx = Context(seed=seed, show_progress=False)
-        result = arthoi.run(sample.for_method(()), arthoi.ArthoiConfig(write_outputs=False), ctx)
+        result = arthoi.run(sample.for_method(()), dataclasses.replace(config, write_outputs=False), ctx)
     finally:
         arthoi._human_stage = original
     return dict(captured, result=result, stage2_seed=int(ctx.rng.integers(2**31)))
@@ -89,7 +90,7 @@ def main() -> None:
                 stage1 = pickle.load(handle)  # noqa: S301
         else:
             tic = time.perf_counter()
-            stage1 = _stage1(sample, sample_seed(0, sample_id))
+            stage1 = _stage1(sample, sample_seed(0, sample_id), config)
             with open(path, "wb") as handle:
                 pickle.dump(stage1, handle)
             print(f"{sample_id}: Stage I {time.perf_counter() - tic:.0f} s", flush=True)

@@ -578,3 +578,33 @@ def test_region_veto_takes_away_regions_the_votes_reject_and_never_adds() -> Non
     np.testing.assert_array_equal(few[0], part1)
     strict, _ = region_veto([part1], regions, np.array(pixels, float), np.array(votes), min_share=0.6)
     assert not strict[0][:, 20:].any() and not strict[0][:, 10:20].any()
+
+
+def test_through_thickness_labels_reach_a_panels_back_and_not_a_boxs() -> None:
+    """A 4 cm door seen from the front: its back takes the front's label; a 40 cm box's back does not."""
+    import trimesh
+
+    from arthoi_bench.methods.arthoi.flow_segmentation import through_thickness_labels
+
+    door = trimesh.creation.box(extents=(0.6, 0.04, 0.9))  # the camera looks along +y at its −y face
+    body = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
+    body.apply_translation([1.5, 0.18, 0.0])
+    mesh = trimesh.util.concatenate([door, body])
+    points, face_index = trimesh.sample.sample_surface_even(mesh, 4000, seed=0)
+    normals = mesh.face_normals[face_index]
+    front = normals[:, 1] < -0.99  # facing the camera: seen
+    back = normals[:, 1] > 0.99
+    on_door = points[:, 0] < 1.0
+    labels = np.where(on_door & front, 1, 0)  # the segmenter labelled the door's front as moving
+    filled_labels, filled = through_thickness_labels(
+        points, normals, mesh.vertices, mesh.faces, front, labels, max_thickness_m=0.1, match_radius_m=0.03
+    )
+    assert (filled_labels[on_door & back] == 1).mean() > 0.95
+    assert filled[on_door & back].mean() > 0.95
+    assert not filled[~on_door & back].any()  # 40 cm through: beyond the thickness
+    assert (filled_labels[~on_door] == 0).all() and (filled_labels[front] == labels[front]).all()
+    # A thinner limit than the door is thick decides nothing there either.
+    _, none_filled = through_thickness_labels(
+        points, normals, mesh.vertices, mesh.faces, front, labels, max_thickness_m=0.03, match_radius_m=0.03
+    )
+    assert not none_filled[on_door & back].any()

@@ -712,3 +712,130 @@ def test_presolve_keeps_the_answer_with_fewer_rendered_iterations(door_scene) ->
     assert np.degrees(apart).max() < 1.0
     rendered = with_presolve.timings["iterations"][1:].sum()
     assert rendered < 0.8 * without.timings["iterations"][1:].sum()
+
+
+def test_twist_angle_hinge_residual_and_fit_have_known_values() -> None:
+    from arthoi_bench.methods.arthoi.stage1 import HingePrior, fit_hinge_prior, hinge_residual, twist_angle
+
+    axis = np.array([0.36, 0.48, 0.8])
+    swing_axis = np.cross(axis, [1.0, 0.0, 0.0])
+    swing_axis /= np.linalg.norm(swing_axis)
+    for theta in (-0.9, 0.0, 0.4, 1.3):
+        rotation = axis_angle_to_matrix(swing_axis, 0.3) @ axis_angle_to_matrix(axis, theta)  # swing · twist
+        twist = twist_angle(torch.as_tensor(rotation), torch.as_tensor(axis))
+        assert float(twist) == pytest.approx(theta, abs=1e-9)
+
+    pivot = np.array([0.2, -0.1, 2.0])
+    points = np.random.default_rng(0).normal(size=(50, 3)) * 0.2 + pivot
+    prior = HingePrior(torch.as_tensor(axis), torch.as_tensor(pivot), torch.as_tensor(points))
+    on_hinge = revolute_transform(axis, pivot, 0.7)
+    assert float(hinge_residual(torch.as_tensor(on_hinge), prior)) == pytest.approx(0.0, abs=1e-20)
+    shifted = on_hinge.copy()
+    shifted[:3, 3] += [0.03, 0.0, -0.04]  # a translation leaves the twist, and every point 5 cm off
+    assert float(hinge_residual(torch.as_tensor(shifted), prior)) == pytest.approx(0.05**2, rel=1e-9)
+
+    config = Stage1Config(joint_prior=True, joint_prior_min_deg=15.0)
+    part = torch.as_tensor(points)
+    small = torch.as_tensor(np.stack([revolute_transform(axis, pivot, a) for a in np.radians([0, 5, 10])]))
+    assert fit_hinge_prior(small, part, config) is None  # not yet turned 15°
+    turned = torch.as_tensor(np.stack([revolute_transform(axis, pivot, a) for a in np.radians([0, 10, 20])]))
+    fitted = fit_hinge_prior(turned, part, config)
+    assert fitted is not None
+    assert abs(float(fitted.axis.numpy() @ axis)) == pytest.approx(1.0, abs=1e-9)
+    off_line = np.cross(fitted.pivot.numpy() - pivot, axis)
+    assert np.linalg.norm(off_line) < 1e-9
+    slide = np.tile(np.eye(4), (3, 1, 1))
+    slide[:, :3, 3] = np.outer([0.0, 0.1, 0.2], axis)
+    assert fit_hinge_prior(torch.as_tensor(slide), part, config) is None  # no rotation: no hinge
+
+
+def test_joint_prior_holds_the_door_on_its_hinge_against_tilted_tracks() -> None:
+    """From frame 4 on the tracks say the door also tilts about a horizontal axis (2° per frame); the
+    joint prior, fitted to frames 0–3, keeps the estimate closer to the hinge."""
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = _door_scene()
+    from arthoi_bench.geometry.camera import project_points
+
+    tilted = tracks.copy()
+    for t in range(4, len(gt)):
+        tilt = revolute_transform(np.array([1.0, 0.0, 0.0]), HINGE_PIVOT, np.radians(2.0 * (t - 3)))
+        world = cloud.means[track_gaussians] @ (tilt @ gt[t])[:3, :3].T + (tilt @ gt[t])[:3, 3]
+        tilted[t], _ = project_points(world, sample.camera.K, sample.camera.world2cam)
+    errors = {}
+    for on in (False, True):
+        config = Stage1Config(joint_prior=on, lambda_j=10.0, joint_prior_min_deg=12.0)
+        result = run_stage1(sample, cloud, is_dynamic, tilted, track_gaussians, pairs, config)
+        errors[on] = _errors_deg(result.part_transforms, gt)[4:].mean()
+        assert result.timings["joint_prior_from"] == (4 if on else -1)
+    assert errors[True] < 0.6 * errors[False], errors
+    # Without a static base (an object moving as a whole) there is nothing to be jointed to.
+    everything = np.ones_like(is_dynamic)
+    config = Stage1Config(joint_prior=True, iterations=5, presolve_iterations=5)
+    result = run_stage1(sample, cloud, everything, tracks, track_gaussians, None, config)
+    assert result.timings["joint_prior_from"] == -1
+
+
+def test_track_refresher_ends_tracks_on_gaussians_turned_away(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.geometry.rotations import invert_transform
+    from arthoi_bench.methods.arthoi.track_refresh import TrackRefresher
+    from arthoi_bench.methods.common.point_tracking import LucasKanadeTracker
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = door_scene
+    camera = sample.camera
+    centre = invert_transform(camera.world2cam)[:3, 3]
+    to_camera = centre - cloud.means
+    to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+    # Canonical normals such that, at frame 1's pose, the door's Gaussians face the camera, except those
+    # of a third of the tracks (turned away) and another third (edge-on: 5° from grazing).
+    normals = to_camera @ gt[1, :3, :3]  # rotated by the pose, each points at the camera
+    on_door = np.flatnonzero(is_dynamic[track_gaussians])
+    away, edge_on = on_door[0::3], on_door[1::3]
+    normals[track_gaussians[away]] *= -1
+    side = np.cross(normals[track_gaussians[edge_on]], [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    tilt = np.radians(5.0)
+    normals[track_gaussians[edge_on]] = np.cos(tilt) * side + np.sin(tilt) * normals[track_gaussians[edge_on]]
+    part = is_dynamic.astype(np.int64)
+
+    def refresher(grazing_deg: float, start: np.ndarray) -> TrackRefresher:
+        return TrackRefresher(
+            sample.video, sample.masks.object, camera.K, camera.world2cam, cloud, part,
+            LucasKanadeTracker(win_size=7, levels=2), start, track_gaussians, n_points=60, fraction=0.0,
+            normals=normals, grazing_deg=grazing_deg,
+        )  # fmt: skip
+
+    facing = refresher(15.0, tracks)
+    facing(1, gt[None, 1])
+    ended = np.concatenate([away, edge_on])
+    assert facing.n_culled.tolist() == [len(ended)]
+    assert np.isnan(facing.tracks[2:, ended]).all() and np.isfinite(facing.tracks[1, ended]).all()
+    kept = np.setdiff1d(on_door, ended)
+    assert np.isfinite(facing.tracks[2:, kept]).all()
+    off = refresher(0.0, tracks)  # off
+    assert off(1, gt[None, 1]) is None and off.n_culled.tolist() == [0]
+    # Re-seeding binds no track to a Gaussian turned away: with every door Gaussian turned away, none.
+    dead = tracks.copy()
+    dead[2:] = np.nan
+    normals[is_dynamic] = -(to_camera @ gt[1, :3, :3])[is_dynamic]
+    none_bound = TrackRefresher(
+        sample.video, sample.masks.object, camera.K, camera.world2cam, cloud, part,
+        LucasKanadeTracker(win_size=7, levels=2), dead, track_gaussians, n_points=60, normals=normals,
+        grazing_deg=15.0,
+    )  # fmt: skip
+    none_bound(1, gt[None, 1])
+    assert none_bound.n_added.tolist() == [0]
+
+
+def test_a_part_with_too_few_tracks_keeps_its_last_pose(door_scene) -> None:  # noqa: ANN001
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    few = tracks.copy()
+    few[4:, 5:] = np.nan  # five tracks left from frame 4 on
+    held = run_stage1(
+        sample, cloud, is_dynamic, few, track_gaussians, pairs, Stage1Config(min_part_tracks=6)
+    )
+    assert held.timings["held"].tolist() == [False] * 4 + [True] * (len(gt) - 4)
+    for t in range(4, len(gt)):
+        np.testing.assert_array_equal(held.part_transforms[t], held.part_transforms[3])
+    assert (held.timings["iterations"][4:] == 0).all()
+    free = run_stage1(sample, cloud, is_dynamic, few, track_gaussians, pairs, Stage1Config(min_part_tracks=5))
+    assert not free.timings["held"].any()
+    assert _errors_deg(free.part_transforms, gt)[4:].max() < _errors_deg(held.part_transforms, gt)[4:].max()

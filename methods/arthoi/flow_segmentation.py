@@ -59,6 +59,7 @@ __all__ = [
     "segment_parts",
     "select_frames",
     "surface_regions",
+    "through_thickness_labels",
     "visible_from_depth",
 ]
 
@@ -390,6 +391,67 @@ def backproject_mask(
 
 
 # ------------------------------------------------------------------------------------ 7. connectivity
+def through_thickness_labels(
+    points: np.ndarray,
+    normals: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    seen: np.ndarray,
+    point_part: np.ndarray,
+    max_thickness_m: float,
+    match_radius_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Labels for hidden points from the seen surface on the other side of a thin panel.
+
+    The back of a closed door faces away from the camera, and the door's front, which the camera
+    sees, lies right behind it. A ray from each unseen point along its inward normal (−n) runs through
+    the panel; where it first leaves the solid again within ``max_thickness_m`` and a seen point lies
+    within ``match_radius_m`` of that exit, the unseen point takes that seen point's label. Rays that run
+    further (through a box's inside, a solid body) or exit at unseen surface decide nothing.
+
+    Args:
+        points: (P, 3) canonical surface points, world, metres.
+        normals: (P, 3) unit outward normals of the points.
+        vertices: (V, 3) the canonical mesh, metres.
+        faces: (F, 3) int its triangles.
+        seen: (P,) bool points the camera sees at frame 0.
+        point_part: (P,) int label of each point (read at seen points only).
+        max_thickness_m: longest ray (panel thickness) that still counts, metres.
+        match_radius_m: largest distance from the ray's exit to the seen point it takes the label of.
+
+    Returns:
+        ``labels`` (P,) int: ``point_part`` with the filled unseen points changed, and ``filled`` (P,) bool
+        the points that were filled.
+    """
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    labels = np.asarray(point_part, dtype=np.int64).copy()
+    filled = np.zeros(len(labels), dtype=bool)
+    unseen = np.flatnonzero(~np.asarray(seen, dtype=bool))
+    if len(unseen) == 0 or not np.any(seen) or len(faces) == 0:
+        return labels, filled
+    mesh = trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64), process=False)
+    inward = -np.asarray(normals, dtype=np.float64)[unseen]
+    # Start a hair inside so the ray does not hit the face the point lies on.
+    origins = np.asarray(points, dtype=np.float64)[unseen] + 1e-4 * inward
+    exits, ray_index, _ = mesh.ray.intersects_location(origins, inward, multiple_hits=False)
+    if len(ray_index) == 0:
+        return labels, filled
+    ray_index = np.asarray(ray_index, dtype=np.int64)
+    length = np.linalg.norm(exits - origins[ray_index], axis=1)
+    short = length <= max_thickness_m
+    seen_index = np.flatnonzero(seen)
+    distance, nearest = cKDTree(np.asarray(points, dtype=np.float64)[seen_index]).query(
+        exits[short], distance_upper_bound=match_radius_m
+    )
+    found = np.isfinite(distance)
+    targets = unseen[ray_index[short][found]]
+    labels[targets] = labels[seen_index[nearest[found]]]
+    filled[targets] = True
+    return labels, filled
+
+
 def refine_connectivity(means: np.ndarray, is_dynamic: np.ndarray, k: int = 8) -> np.ndarray:
     """Keep the largest kNN-connected component of each set; reassign the rest (paper §3.2).
 
@@ -1020,6 +1082,10 @@ class FlowSegmentationConfig:
             the connectivity refinement.
         fill_radius: reach of ``fill_unseen``, in median local point spacings (the back of a thin
             panel is about one spacing behind its front; a cabinet's inside is farther).
+        fill_through: before ``fill_unseen``, an unseen point takes the label of the seen surface its
+            inward normal runs into within ``fill_thickness_m`` (:func:`through_thickness_labels`: the
+            back of a door or lid thicker than ``fill_radius`` spacings; beyond the paper).
+        fill_thickness_m: thickest panel ``fill_through`` reaches through, metres.
         refine_k: neighbours in the connectivity graph.
         binding_percentile: quasi-static motion percentile.
         binding_min_px: smallest quasi-static threshold, pixels.
@@ -1066,6 +1132,8 @@ class FlowSegmentationConfig:
     min_seen_weight: float = 0.05
     fill_unseen: bool = True
     fill_radius: float = 2.0
+    fill_through: bool = True
+    fill_thickness_m: float = 0.1
     refine_k: int = 8
     binding_percentile: float = 10.0
     binding_min_px: float = 1.0
@@ -1165,7 +1233,8 @@ def segment_parts(
     Returns:
         The assignment of the canonical points, prompts, frames, binding pairs and diagnostics:
         ``n_tracked``, ``n_dynamic_tracks``, ``n_static_tracks``, ``n_ambiguous_tracks``,
-        ``n_unseen`` (Gaussians with no pixel weight), ``n_refined`` (changed by connectivity),
+        ``n_unseen`` (Gaussians with no pixel weight), ``n_filled_through`` (of them labelled by
+        :func:`through_thickness_labels`), ``n_refined`` (changed by connectivity),
         ``s_dynamic`` / ``s_static`` (P,), ``render`` (:class:`CanonicalRender`), ``segmenter_path``.
     """
     config = config or FlowSegmentationConfig()
@@ -1309,14 +1378,26 @@ def segment_parts(
     if n_parts > 1:
         s_parts = np.stack([splat(mask)[0] for mask in part_masks], axis=1)  # (P, K)
         point_part = np.where(is_dynamic, np.argmax(s_parts, axis=1) + 1, 0)
-    if config.fill_unseen and seen.any() and not seen.all():
+    n_filled_through, known = 0, seen
+    if config.fill_through and seen.any() and not seen.all():
+        spacing = float(np.median(radii / config.splat_scale))
+        point_part, filled = through_thickness_labels(
+            means, canonical.point_normals, canonical.vertices, canonical.faces, seen, point_part,
+            config.fill_thickness_m, spacing,
+        )  # fmt: skip
+        n_filled_through = int(filled.sum())
+        known = seen | filled  # decided: the radius fill below leaves them alone
+        is_dynamic = point_part > 0
+    if config.fill_unseen and seen.any() and not known.all():
         from scipy.spatial import cKDTree
 
         reach = config.fill_radius * float(np.median(radii / config.splat_scale))
-        distance, nearest = cKDTree(means[seen]).query(means[~seen], distance_upper_bound=reach)
+        # Sources are the seen points only: a filled panel's back would carry its label on to what lies
+        # right behind it (a fridge's body behind its door).
+        distance, nearest = cKDTree(means[seen]).query(means[~known], distance_upper_bound=reach)
         near = np.isfinite(distance)
-        unseen = np.flatnonzero(~seen)
-        point_part[unseen[near]] = point_part[np.flatnonzero(seen)[nearest[near]]]
+        unknown = np.flatnonzero(~known)
+        point_part[unknown[near]] = point_part[np.flatnonzero(seen)[nearest[near]]]
         is_dynamic = point_part > 0
     refined = refine_connectivity(means, is_dynamic, k=config.refine_k)
     point_part = np.where(refined, point_part, 0)
@@ -1353,6 +1434,7 @@ def segment_parts(
         "n_static_tracks": int((labels == STATIC).sum()),
         "n_ambiguous_tracks": int((labels == AMBIGUOUS).sum()),
         "n_unseen": int((~seen).sum()),
+        "n_filled_through": n_filled_through,
         "n_refined": int((refined != is_dynamic).sum()),
         "s_dynamic": s_dynamic,
         "s_static": s_static,

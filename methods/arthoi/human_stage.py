@@ -30,6 +30,7 @@ import numpy as np
 from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.api.result import HumanMotion
 from arthoi_bench.body import JOINT_INDEX, get_body_model
+from arthoi_bench.methods.arthoi.object_gaussians import gaussian_normals
 from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, Stage2Problem, run_stage2
 
 if TYPE_CHECKING:
@@ -235,11 +236,6 @@ def prepare_human(
         body, root_names, joints, hands, others, feet, foot_contacts, collision_gaussians, render_loss,
         n_gaussians,
     )  # fmt: skip
-
-
-def gaussian_normals(sample: Sample, cloud: GaussianCloud) -> np.ndarray:
-    """(N, 3) canonical outward normals of the object Gaussians (their canonical points' normals)."""
-    return np.asarray(sample.canonical_object.point_normals, dtype=np.float64)[cloud.point_index]
 
 
 def posed_surface(

@@ -148,8 +148,9 @@ def run_joint_stage(
     """
     import torch
 
-    from arthoi_bench.methods.arthoi.human_stage import gaussian_normals, human_contact_targets, prepare_human
+    from arthoi_bench.methods.arthoi.human_stage import human_contact_targets, prepare_human
     from arthoi_bench.methods.arthoi.method import stage1_config, stage2_config
+    from arthoi_bench.methods.arthoi.object_gaussians import gaussian_normals
     from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _project, frame_terms, object_frame_loss
     from arthoi_bench.methods.arthoi.stage2 import HumanLossTensors, Stage2Problem, human_window_loss
     from arthoi_bench.render.gaussians import transform_gaussians

@@ -109,6 +109,14 @@ class StageOptions:
             "track as an outlier)"
         },
     )
+    track_grazing_deg: float = field(
+        default=15.0,
+        metadata={
+            "help": "Stage I: a moving part's L_tr track ends once its Gaussian at the solved pose faces "
+            "away from the camera or is seen within this many degrees of edge-on, and re-seeding binds "
+            "no track to such a Gaussian (0: off; needs track_refresh)"
+        },
+    )
     track_refresh_stride: int = field(
         default=1, metadata={"help": "keyframe stride of re-seeded tracks (they die where a part turns fast)"}
     )
@@ -180,6 +188,35 @@ class ArthoiConfig(StageOptions):
 
     lambda_a: float = field(default=0.05, metadata={"help": "Stage I: weight λ_a of the binding-pair loss"})
     use_La: bool = field(default=True, metadata={"help": "Stage I: use the binding-pair loss L_a"})
+    min_part_tracks: int = field(
+        default=6,
+        metadata={
+            "help": "Stage I: a part with fewer usable L_tr tracks (anchors included) than this at a frame "
+            "keeps its last pose there (a 6-DoF pose from fewer points is not determined; 0: off)"
+        },
+    )
+    joint_prior: bool = field(
+        default=True,
+        metadata={
+            "help": "Stage I: once a part has turned joint_prior_min_deg, keep its pose near a revolute "
+            "joint fitted to its poses so far (L_j; beyond the paper; docs/arthoi.md)"
+        },
+    )
+    lambda_j: float = field(default=1.0, metadata={"help": "Stage I: weight λ_j of the joint prior L_j"})
+    joint_prior_m: float = field(
+        default=0.01,
+        metadata={"help": "Stage I: L_j divides squared distances off the joint by this squared, metres"},
+    )
+    joint_prior_margin_m: float = field(
+        default=0.02,
+        metadata={
+            "help": "Stage I: L_j ignores the first this-many metres of each point's distance off the joint "
+            "(the error of a hinge fitted to the first joint_prior_min_deg of motion)"
+        },
+    )
+    joint_prior_min_deg: float = field(
+        default=15.0, metadata={"help": "Stage I: L_j starts once a part has turned this far, degrees"}
+    )
     human_stage: bool = field(
         default=True, metadata={"help": "Stage II: refine the human when the sample has a pose prior"}
     )
@@ -399,6 +436,7 @@ def run_stage1_logged(
     Returns:
         One Stage I result per moving part.
     """
+    from arthoi_bench.methods.arthoi.object_gaussians import gaussian_normals
     from arthoi_bench.methods.arthoi.stage1 import run_stage1_parts
     from arthoi_bench.methods.arthoi.track_refresh import TrackRefresher
 
@@ -415,7 +453,8 @@ def run_stage1_logged(
             loss_tracker(config, config.track_refresh_stride, sample.masks.human),
             binding.tracks, binding.gaussians, n_points=config.n_track_points, match_px=config.match_px,
             fraction=config.track_refresh_fraction, min_gap=config.track_refresh_gap, backend=config.backend,
-            cull_px=config.track_cull_px,
+            cull_px=config.track_cull_px, normals=gaussian_normals(sample, cloud),
+            grazing_deg=config.track_grazing_deg,
         )  # fmt: skip
     anchor = None
     if config.track_anchor and config.use_Ltr and binding.n_tracked:

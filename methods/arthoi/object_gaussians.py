@@ -18,6 +18,8 @@ from arthoi_bench.api import CanonicalObject
 if TYPE_CHECKING:
     from torch import Tensor
 
+    from arthoi_bench.api import Sample
+
 
 @dataclass(frozen=True)
 class GaussianCloud:
@@ -65,6 +67,11 @@ def posed_means(means: np.ndarray, part_of_gaussian: np.ndarray, poses: np.ndarr
         on_part = part_of_gaussian == k
         moved[on_part] = apply_transform(pose, moved[on_part])
     return moved
+
+
+def gaussian_normals(sample: Sample, cloud: GaussianCloud) -> np.ndarray:
+    """(N, 3) canonical outward normals of the object Gaussians (their canonical points' normals)."""
+    return np.asarray(sample.canonical_object.point_normals, dtype=np.float64)[cloud.point_index]
 
 
 def quat_from_normals(normals: np.ndarray) -> np.ndarray:

@@ -184,6 +184,31 @@ class Stage1Config:
         default=True,
         metadata={"help": "the silhouette term ignores pixels under the human's mask (grown by 1 px)"},
     )
+    joint_prior: bool = field(
+        default=False,
+        metadata={
+            "help": "once a part has turned joint_prior_min_deg, keep its pose near a revolute joint fitted "
+            "to its poses so far (L_j; only for objects with a static base; beyond the paper)"
+        },
+    )
+    lambda_j: float = field(default=1.0, metadata={"help": "weight λ_j of the joint prior L_j"})
+    joint_prior_m: float = field(
+        default=0.01, metadata={"help": "L_j divides squared distances off the joint by this squared, metres"}
+    )
+    joint_prior_margin_m: float = field(
+        default=0.0,
+        metadata={"help": "L_j ignores the first this-many metres of each point's distance off the joint"},
+    )
+    joint_prior_min_deg: float = field(
+        default=15.0, metadata={"help": "L_j starts once the part has turned this far, degrees"}
+    )
+    min_part_tracks: int = field(
+        default=0,
+        metadata={
+            "help": "with L_tr: a part with fewer usable tracks than this at a frame keeps its last pose "
+            "there (0: always optimised)"
+        },
+    )
     use_La: bool = field(default=True, metadata={"help": "use the binding-pair loss L_a"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Ltr: bool = field(default=True, metadata={"help": "use the tracking loss L_tr"})
@@ -233,7 +258,8 @@ class Stage1Result:
         timings: ``total_s``, ``per_frame_s`` (T,) seconds, ``iterations`` (T,) iterations run,
             ``colour_gain`` (T, 3) fitted gains (ones when off); :func:`run_stage1_logged` adds the
             counters ``tracks_refreshed`` (re-seedings of the part's L_tr tracks), ``tracks_added`` and
-            ``tracks_culled``.
+            ``tracks_culled``; ``joint_prior_from``: the first frame the joint prior applied to (−1:
+            never); ``held`` (T,) bool: frames where the part kept its last pose (``min_part_tracks``).
     """
 
     part_transforms: np.ndarray
@@ -319,6 +345,97 @@ def warm_start(t_prev: Tensor, t_prev2: Tensor | None) -> Tensor:
     # Constant velocity: the last step Δ = T_{t−1} T_{t−2}⁻¹ (world frame) applied once more; by
     # associativity this is also T_{t−1} (T_{t−2}⁻¹ T_{t−1}), the step in the part's frame.
     return t_prev @ _invert(t_prev2) @ t_prev
+
+
+@dataclass(frozen=True)
+class HingePrior:
+    """A revolute joint fitted to a part's poses so far, for the joint prior ``L_j`` (``joint_prior``).
+
+    Attributes:
+        axis: (3,) float64 unit axis, world at frame 0.
+        pivot: (3,) float64 a point on the axis, metres.
+        points: (P, 3) float64 canonical points of the part on which distances are measured, metres.
+    """
+
+    axis: Tensor
+    pivot: Tensor
+    points: Tensor
+
+
+def twist_angle(rotation: Tensor, axis: Tensor) -> Tensor:
+    """Signed twist of a rotation about a unit axis (swing–twist decomposition), radians.
+
+    With the rotation's quaternion ``(w, v)``, the twist is ``2 atan2(v·a, w)``: exact for a rotation
+    about ``a`` and insensitive to the swing. Differentiable for rotations under 180°.
+
+    Args:
+        rotation: (3, 3) rotation matrix.
+        axis: (3,) unit axis.
+    """
+    trace = rotation[0, 0] + rotation[1, 1] + rotation[2, 2]
+    w = 0.5 * torch.sqrt(torch.clamp(1.0 + trace, min=1e-12))
+    v = torch.stack(
+        [rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]]
+    ) / (4.0 * w)
+    return 2.0 * torch.atan2(v @ axis.to(rotation.dtype), w)
+
+
+def hinge_residual(pose: Tensor, prior: HingePrior, margin_m: float = 0.0) -> Tensor:
+    """Mean over the prior's points of ``max(0, d − margin)²`` (m²): d, how far off the hinge a point is.
+
+    d compares the point under ``pose`` with the same point turned about the hinge by the pose's own
+    twist angle: 0 for every point exactly when ``pose`` is a rotation about the hinge.
+
+    Args:
+        pose: (4, 4) float64 canonical → world transform of the part.
+        prior: the hinge.
+        margin_m: distances up to this cost nothing, metres (0: the plain mean squared distance).
+    """
+    axis = prior.axis.to(pose.dtype)
+    theta = twist_angle(pose[:3, :3], axis)
+    hinge_rotation = pose_from_increment(axis * theta, torch.zeros(3, dtype=pose.dtype))[:3, :3]
+    moved = prior.points @ pose[:3, :3].T + pose[:3, 3]
+    on_hinge = (prior.points - prior.pivot) @ hinge_rotation.T + prior.pivot
+    squared = ((moved - on_hinge) ** 2).sum(dim=-1)
+    if margin_m <= 0:
+        return squared.mean()
+    # sqrt is not differentiable at 0: the clamp keeps the gradient finite where d = 0 (it is 0 there).
+    distance = torch.sqrt(torch.clamp(squared, min=1e-18))
+    return (torch.clamp(distance - margin_m, min=0.0) ** 2).mean()
+
+
+def fit_hinge_prior(
+    poses: Tensor, part_points: Tensor, config: Stage1Config, max_points: int = 256
+) -> HingePrior | None:
+    """The joint prior of a part from its poses at frames 0 … t, or None before it applies.
+
+    None until the part has turned ``joint_prior_min_deg`` from frame 0 (then
+    :func:`~arthoi_bench.methods.common.joint_fit.fit_joint` fits the hinge to the poses so far). Only
+    revolute parts: a prismatic prior was tried and locked a door whose estimate lagged in rotation
+    while it translated (docs/arthoi.md).
+
+    Args:
+        poses: (t + 1, 4, 4) float64 canonical → world transforms so far (frame 0 the identity).
+        part_points: (N, 3) canonical centres of the part's Gaussians, metres.
+        config: ``joint_prior_min_deg``.
+        max_points: at most this many of ``part_points`` (every k-th) measure ``L_j``.
+    """
+    from arthoi_bench.methods.common.joint_fit import fit_joint
+
+    stacked = poses.detach().numpy()
+    angles = geodesic_angle(stacked[:, :3, :3], np.broadcast_to(np.eye(3), stacked[:, :3, :3].shape))
+    min_rad = math.radians(config.joint_prior_min_deg)
+    if len(part_points) == 0 or float(np.max(angles)) < min_rad:
+        return None
+    points = part_points.to(torch.float64)
+    joint = fit_joint(stacked, min_rotation_rad=min_rad, reference_point=points.mean(dim=0).numpy())
+    if joint.joint_type != "revolute":
+        return None
+    stride = max(1, math.ceil(len(points) / max_points))
+    return HingePrior(
+        torch.as_tensor(joint.axis, dtype=torch.float64), torch.as_tensor(joint.pivot, dtype=torch.float64),
+        points[::stride].clone(),
+    )
 
 
 # ------------------------------------------------------------------------------------------ cameras
@@ -598,6 +715,7 @@ def optimise_frame(
     track_weights: np.ndarray | None = None,
     gain: Tensor | None = None,
     occluder_mask: np.ndarray | None = None,
+    hinge: HingePrior | None = None,
 ) -> tuple[Tensor, list[float]]:
     """Optimise the dynamic part's pose ``T^d(t)`` for one frame.
 
@@ -620,6 +738,8 @@ def optimise_frame(
             the returned pose. None: no gain.
         occluder_mask: (H, W) bool pixels covered by something in front of the object at t (the
             human), or None. The silhouette term ignores them: the object may or may not be behind.
+        hinge: the joint prior; with it ``λ_j L_j`` (:func:`hinge_residual` / ``joint_prior_m²``) joins
+            ``λ_s L_s`` among the terms without a render. None: no joint prior.
 
     Returns:
         ``T^d(t)`` (4, 4) float64 (the iterate with the lowest loss) and the loss per iteration.
@@ -634,11 +754,17 @@ def optimise_frame(
     inv_prev = _invert(t_prev)
 
     def smooth_term(pose: Tensor) -> Tensor | None:
-        if not config.use_Ls or prev_delta is None:
-            return None
-        diff = pose @ inv_prev - prev_delta
-        smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
-        return config.lambda_s * smooth
+        """``λ_s L_s`` (+ ``λ_j L_j`` with a hinge): the priors on the pose, None when neither applies."""
+        total = None
+        if config.use_Ls and prev_delta is not None:
+            diff = pose @ inv_prev - prev_delta
+            smooth = (diff[:3, :3] ** 2).sum() + ((diff[:3, 3] / config.smooth_length_m) ** 2).sum()
+            total = config.lambda_s * smooth
+        if hinge is not None:
+            residual = hinge_residual(pose, hinge, config.joint_prior_margin_m)
+            off_joint = config.lambda_j * residual / config.joint_prior_m**2
+            total = off_joint if total is None else total + off_joint
+        return total
 
     def terms_around(pose: Tensor) -> tuple[FrameTerms, Tensor]:
         """The frame's targets with the crop around ``pose``, and the part's centroid there."""
@@ -770,6 +896,22 @@ def _adam_on_increment(
     return best_pose, best_gain, history
 
 
+def _usable_tracks(
+    targets: np.ndarray, gaussians: np.ndarray | None, part_of_gaussian: np.ndarray, part: int
+) -> int:
+    """How many of a frame's track targets count for ``part``.
+
+    ``targets`` (M, 2) pixels, NaN where lost; ``gaussians`` (M,) or (M, J) the Gaussians each is bound to
+    (−1: none): a target counts when it is finite and bound to at least one Gaussian of the part.
+    """
+    if gaussians is None or len(targets) == 0:
+        return 0
+    index = np.asarray(gaussians, dtype=np.int64)
+    index = index[:, None] if index.ndim == 1 else index
+    on_part = ((index >= 0) & (part_of_gaussian[np.clip(index, 0, None)] == part)).any(axis=1)
+    return int((on_part & np.isfinite(np.asarray(targets)).all(axis=1)).sum())
+
+
 # ------------------------------------------------------------------------------------------ all frames
 def run_stage1(
     sample: Sample,
@@ -876,6 +1018,11 @@ def run_stage1_parts(
     iterations = np.zeros((n_parts, n_frames), dtype=np.int64)
     gains = [torch.ones(3, dtype=torch.float64) if config.colour_gain else None for _ in range(n_parts)]
     gain_history = np.ones((n_parts, n_frames, 3))
+    # The joint prior needs a static base to be jointed to: not for an object moving as a whole.
+    joint_prior = config.joint_prior and bool((part == 0).any())
+    hinges: list[HingePrior | None] = [None] * n_parts
+    joint_prior_from = np.full(n_parts, -1, dtype=np.int64)
+    held = np.zeros((n_parts, n_frames), dtype=bool)
     begin = time.perf_counter()
     for t in range(1, n_frames):
         tic = time.perf_counter()
@@ -893,12 +1040,20 @@ def run_stage1_parts(
                 if j != k:
                     means, quats = transform_gaussians(means, quats, current[j].to(means.dtype), masks[j])
             view = CloudTensors(means, quats, tensors.scales, tensors.opacities, tensors.colors)
+            if config.min_part_tracks > 0 and config.use_Ltr and frame_tracks is not None:
+                usable = _usable_tracks(frame_tracks, frame_gaussians, part, k + 1)
+                if usable < config.min_part_tracks:  # too few to pin a 6-DoF pose: hold it
+                    current[k] = poses[k][-1].clone()
+                    held[k, t] = True
+                    if gains[k] is not None:
+                        gain_history[k, t] = gains[k].numpy()
+                    continue
             start = time.perf_counter()
             pose, history = optimise_frame(
                 t, view, masks[k], sample.video[t], sample.masks.object[t],
                 frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1],
                 poses[k][-2] if len(poses[k]) >= 2 else None, sample.camera, config, track_weights, gains[k],
-                None if occluders is None else occluders[t],
+                None if occluders is None else occluders[t], hinges[k],
             )  # fmt: skip
             current[k] = pose
             curves[k, t, : len(history)] = history
@@ -908,6 +1063,10 @@ def run_stage1_parts(
                 gain_history[k, t] = gains[k].numpy()
         for k in range(n_parts):
             poses[k].append(current[k])
+            if joint_prior:
+                hinges[k] = fit_hinge_prior(torch.stack(poses[k]), tensors.means[masks[k]], config)
+                if hinges[k] is not None and joint_prior_from[k] < 0:
+                    joint_prior_from[k] = t + 1
         if refresh is not None:
             update = refresh(t, torch.stack(current).numpy())
             if update is not None:
@@ -919,7 +1078,8 @@ def run_stage1_parts(
         Stage1Result(
             torch.stack(poses[k]).numpy(), curves[k],
             {"total_s": total, "per_frame_s": per_frame[k], "iterations": iterations[k],
-             "colour_gain": gain_history[k]},
+             "colour_gain": gain_history[k], "joint_prior_from": int(joint_prior_from[k]),
+             "held": held[k]},
         )  # fmt: skip
         for k in range(n_parts)
     ]

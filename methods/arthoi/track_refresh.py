@@ -231,6 +231,11 @@ class TrackRefresher:
         min_distance_px: smallest distance between detected points, pixels.
         cull_px: after frame t, end the moving parts' tracks further than this from their Gaussian's
             projection at the solved pose, pixels (0: never).
+        normals: (N, 3) canonical outward normals of the Gaussians, or None. With ``grazing_deg`` > 0,
+            a moving part's track ends (from t + 1 on) once its Gaussian at the solved pose faces away
+            from the camera or is seen within ``grazing_deg`` of edge-on, and no new track is bound
+            to such a Gaussian.
+        grazing_deg: see ``normals``, degrees (0: off).
         n_refreshed: (K,) re-seedings so far per part; ``n_added``: (K,) tracks added per part;
             ``n_culled``: (K,) tracks ended by ``cull_px`` per part.
     """
@@ -252,6 +257,8 @@ class TrackRefresher:
     min_distance_px: float = 2.0
     backend: str = "auto"
     cull_px: float = 0.0
+    normals: np.ndarray | None = None
+    grazing_deg: float = 0.0
 
     def __post_init__(self) -> None:
         self.part_of_gaussian = np.asarray(self.part_of_gaussian, dtype=np.int64)
@@ -290,7 +297,7 @@ class TrackRefresher:
         n_frames = len(self.video)
         if t + 1 >= n_frames:
             return None
-        culled = self._cull(t, poses) if self.cull_px > 0 else 0
+        culled = self._cull(t, poses) if self.cull_px > 0 or self._facing_on else 0
         live = self.live_tracks(t + 1)
         thinned = live < self.fraction * self._baseline
         rested = t - self._last_seed >= self.min_gap
@@ -308,6 +315,8 @@ class TrackRefresher:
             self._last_seed[k - 1] = t
             region = (coverage.part_weight[k] >= 0.5) & np.asarray(self.object_masks[t], dtype=bool)
             seen = coverage.gaussian_weight >= self.min_weight_px
+            if self._facing_on:
+                seen &= self._facing(poses) >= np.sin(np.radians(self.grazing_deg))
             candidates = np.flatnonzero(seen & (self.part_of_gaussian == k))
             new = self._seed(t, region, uv, candidates)
             self._baseline[k - 1] = live[k - 1] + new
@@ -317,8 +326,29 @@ class TrackRefresher:
                 added = True
         return (self.tracks, self.track_gaussians) if added or culled else None
 
+    @property
+    def _facing_on(self) -> bool:
+        return self.normals is not None and self.grazing_deg > 0
+
+    def _facing(self, poses: np.ndarray) -> np.ndarray:
+        """(N,) cosine between each Gaussian's outward normal at ``poses`` and its direction to the camera."""
+        from arthoi_bench.geometry.rotations import invert_transform
+
+        normals = np.array(self.normals, dtype=np.float64, copy=True)
+        for k, pose in enumerate(np.asarray(poses, dtype=np.float64), start=1):
+            on_part = self.part_of_gaussian == k
+            normals[on_part] = normals[on_part] @ pose[:3, :3].T
+        means = posed_means(self.cloud.means, self.part_of_gaussian, poses)
+        camera_centre = invert_transform(np.asarray(self.world2cam, dtype=np.float64))[:3, 3]
+        to_camera = camera_centre - means
+        to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+        return np.einsum("ij,ij->i", normals, to_camera)
+
     def _cull(self, t: int, poses: np.ndarray) -> int:
-        """End, from t + 1 on, moving-part tracks over ``cull_px`` from their Gaussian at t; how many."""
+        """End, from t + 1 on, moving-part tracks far from their Gaussian or facing away; how many.
+
+        Far: over ``cull_px`` from the Gaussian's projection at t; facing away: ``grazing_deg``.
+        """
         part = self._track_parts()
         alive = np.isfinite(self.tracks[t]).all(axis=1) & (part > 0)
         if not alive.any():
@@ -326,7 +356,12 @@ class TrackRefresher:
         rows = np.flatnonzero(alive)
         means = posed_means(self.cloud.means, self.part_of_gaussian, poses)[self.track_gaussians[rows]]
         uv, _ = project_points(means, self.K, self.world2cam)
-        far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
+        far = np.zeros(len(rows), dtype=bool)
+        if self.cull_px > 0:
+            far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
+        if self._facing_on:
+            facing = self._facing(poses)[self.track_gaussians[rows]]
+            far |= facing < np.sin(np.radians(self.grazing_deg))
         self.tracks[t + 1 :, rows[far]] = np.nan
         np.add.at(self.n_culled, part[rows[far]] - 1, 1)
         return int(far.sum())
