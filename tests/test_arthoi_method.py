@@ -87,6 +87,12 @@ def test_ablations_set_the_intended_flags() -> None:
         assert ARTHOI.resolve_config(name).joint_opt == (name == "joint_opt"), name
     rigid = stage1_config(RIGID.resolve_config())
     assert (rigid.use_La, rigid.use_Ls, rigid.use_Ltr) == (False, True, True)
+    # The joint prior is arthoi's (a rigid body has no joint); the hold applies to both.
+    assert stage1_config(ARTHOI.resolve_config()).joint_prior and not rigid.joint_prior
+    assert stage1_config(ARTHOI.resolve_config()).min_part_tracks == rigid.min_part_tracks == 6
+    options = {"joint_prior_margin_m": "0.05", "min_part_tracks": "0"}
+    custom = stage1_config(ARTHOI.resolve_config(None, options))
+    assert (custom.joint_prior_margin_m, custom.min_part_tracks) == (0.05, 0)
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 
@@ -106,9 +112,10 @@ def test_collision_body_with_joint_opt_is_refused_before_any_work(
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
 
 
+@pytest.mark.parametrize("option", ["region_veto", "fill_through"])
 @pytest.mark.parametrize("value", ["true", "false"])
-def test_region_veto_option_reaches_the_segmentation(
-    short_sample: Sample, monkeypatch: pytest.MonkeyPatch, value: str
+def test_segmentation_options_reach_the_segmentation(
+    short_sample: Sample, monkeypatch: pytest.MonkeyPatch, option: str, value: str
 ) -> None:
     import arthoi_bench.methods.arthoi.flow_segmentation as segmentation
 
@@ -118,11 +125,11 @@ def test_region_veto_option_reaches_the_segmentation(
         pass
 
     def capture(sample: object, config: segmentation.FlowSegmentationConfig, **kwargs: object) -> None:
-        seen.append(config.region_veto)
+        seen.append(getattr(config, option))
         raise Stop
 
     monkeypatch.setattr(segmentation, "segment_parts", capture)
-    config = ARTHOI.resolve_config(None, {"region_veto": value})
+    config = ARTHOI.resolve_config(None, {option: value})
     with pytest.raises(Stop):
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
     assert seen == [value == "true"]

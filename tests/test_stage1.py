@@ -733,6 +733,12 @@ def test_twist_angle_hinge_residual_and_fit_have_known_values() -> None:
     shifted = on_hinge.copy()
     shifted[:3, 3] += [0.03, 0.0, -0.04]  # a translation leaves the twist, and every point 5 cm off
     assert float(hinge_residual(torch.as_tensor(shifted), prior)) == pytest.approx(0.05**2, rel=1e-9)
+    # With a margin only what lies beyond it counts: 5 cm off with a 3 cm margin is (2 cm)², 6 cm nothing.
+    assert float(hinge_residual(torch.as_tensor(shifted), prior, 0.03)) == pytest.approx(0.02**2, rel=1e-9)
+    assert float(hinge_residual(torch.as_tensor(shifted), prior, 0.06)) == 0.0
+    pose = torch.as_tensor(on_hinge).requires_grad_(True)
+    hinge_residual(pose, prior, 0.03).backward()  # exactly on the hinge: a finite (zero) gradient
+    assert torch.isfinite(pose.grad).all() and float(pose.grad.abs().max()) == 0.0
 
     config = Stage1Config(joint_prior=True, joint_prior_min_deg=15.0)
     part = torch.as_tensor(points)

@@ -144,6 +144,20 @@ class StageOptions:
             "tracks do not move rigidly with it (beyond the paper)"
         },
     )
+    fill_through: bool = field(
+        default=True,
+        metadata={
+            "help": "segmentation: a point hidden at frame 0 takes the label of the seen surface its inward "
+            "normal runs into within 10 cm (the back of a door; beyond the paper)"
+        },
+    )
+    min_part_tracks: int = field(
+        default=6,
+        metadata={
+            "help": "Stage I: a part with fewer usable L_tr tracks (anchors included) than this at a frame "
+            "keeps its last pose there (a 6-DoF pose from fewer points is not determined; 0: off)"
+        },
+    )
     iterations: int = field(default=200, metadata={"help": "Stage I: most Adam iterations per frame"})
     presolve_iterations: int = field(
         default=200,
@@ -188,13 +202,6 @@ class ArthoiConfig(StageOptions):
 
     lambda_a: float = field(default=0.05, metadata={"help": "Stage I: weight λ_a of the binding-pair loss"})
     use_La: bool = field(default=True, metadata={"help": "Stage I: use the binding-pair loss L_a"})
-    min_part_tracks: int = field(
-        default=6,
-        metadata={
-            "help": "Stage I: a part with fewer usable L_tr tracks (anchors included) than this at a frame "
-            "keeps its last pose there (a 6-DoF pose from fewer points is not determined; 0: off)"
-        },
-    )
     joint_prior: bool = field(
         default=True,
         metadata={
@@ -694,7 +701,7 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         sample,
         config=FlowSegmentationConfig(
             occluder_aware=config.occluder_aware, occluder_margin_px=config.occluder_margin_px,
-            region_veto=config.region_veto,
+            region_veto=config.region_veto, fill_through=config.fill_through,
         ),
     )
     timings["segmentation"] = time.perf_counter() - tic
