@@ -65,6 +65,15 @@ Beyond the paper (tested on a scene with a known answer):
   hand and arm. The photometric term needs nothing: it only reads pixels inside the object mask, which
   excludes the human. The L_tr tracks drop out where they come near the human
   (:class:`~arthoi_bench.methods.common.point_tracking.OccluderAwareTracker`, in ``method.py``).
+- **Joint prior** (``joint_prior``; off here, on in the ``arthoi`` method): once a part has turned
+  ``joint_prior_min_deg`` (15°), a revolute joint is fitted to its poses so far after every frame
+  (:func:`fit_hinge_prior`) and the next frame adds ``λ_j L_j``, the mean over the part's points of
+  ``max(0, d − joint_prior_margin_m)² / joint_prior_m²`` with d a point's distance from where a rotation
+  about that hinge by the pose's own twist angle puts it (:func:`hinge_residual`). A door is one degree of
+  freedom; per-frame 6-DoF poses let it tilt off its hinge where the image says little. Only for objects
+  with a static base.
+- **Hold** (``min_part_tracks``; 0 here, 6 in the methods): a part with fewer usable L_tr targets at a frame
+  keeps its last pose there; with no tracks the constant-velocity warm starts compound and the part spins.
 - **Colour gain** (``colour_gain``, on by default): the dynamic Gaussians' colours are multiplied by a
   per-frame RGB gain optimised with the pose (warm-started from t−1). The appearance is fitted to frame 0
   only, and a part that turns changes its shading (synth-artic and real videos are lit). Without a gain

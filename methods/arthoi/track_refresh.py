@@ -34,6 +34,12 @@ frame 80: door 2's 238 re-seeded tracks lay a median 5.1 px from where the true 
 Gaussians), and under the robust L_tr such tracks still outvote the few good ones. Ended tracks thin the
 part out, so re-seeding replaces them with fresh ones.
 
+With ``normals`` and ``grazing_deg`` > 0 it also ends tracks whose Gaussian at the solved pose faces
+away from the camera or is seen within ``grazing_deg`` of edge-on, and binds no new track to such a
+Gaussian: a door that swings past edge-on turns the face its tracks were on away, and their windows
+slide onto the face turning in (on the synth-hoi fridge the estimate then sat at the mirror image of the
+true pose, 54° off about the hinge; docs/arthoi.md).
+
 Frames: canonical = world at frame 0; a part pose maps canonical to world at t; the camera is static
 (``world2cam``), so a world point at frame t projects with the frame-0 camera.
 """
