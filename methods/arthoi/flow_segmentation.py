@@ -1364,7 +1364,9 @@ def segment_parts(
         part_masks = [mask & ~unchanged for mask in part_masks]
 
     means = canonical.points.astype(np.float64)
-    radii = config.splat_scale * local_spacing(means)
+    spacings = local_spacing(means)
+    radii = config.splat_scale * spacings
+    median_spacing = float(np.median(spacings))  # metres; the unit of the fills below
 
     def splat(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return backproject_mask(
@@ -1380,10 +1382,9 @@ def segment_parts(
         point_part = np.where(is_dynamic, np.argmax(s_parts, axis=1) + 1, 0)
     n_filled_through, known = 0, seen
     if config.fill_through and seen.any() and not seen.all():
-        spacing = float(np.median(radii / config.splat_scale))
         point_part, filled = through_thickness_labels(
             means, canonical.point_normals, canonical.vertices, canonical.faces, seen, point_part,
-            config.fill_thickness_m, spacing,
+            config.fill_thickness_m, median_spacing,
         )  # fmt: skip
         n_filled_through = int(filled.sum())
         known = seen | filled  # decided: the radius fill below leaves them alone
@@ -1391,7 +1392,7 @@ def segment_parts(
     if config.fill_unseen and seen.any() and not known.all():
         from scipy.spatial import cKDTree
 
-        reach = config.fill_radius * float(np.median(radii / config.splat_scale))
+        reach = config.fill_radius * median_spacing
         # Sources are the seen points only: a filled panel's back would carry its label on to what lies
         # right behind it (a fridge's body behind its door).
         distance, nearest = cKDTree(means[seen]).query(means[~known], distance_upper_bound=reach)

@@ -374,19 +374,17 @@ class HingePrior:
 def twist_angle(rotation: Tensor, axis: Tensor) -> Tensor:
     """Signed twist of a rotation about a unit axis (swing–twist decomposition), radians.
 
-    With the rotation's quaternion ``(w, v)``, the twist is ``2 atan2(v·a, w)``: exact for a rotation
-    about ``a`` and insensitive to the swing. Differentiable for rotations under 180°.
+    With the rotation's quaternion ``(w, v)`` (w ≥ 0), the twist is ``2 atan2(v·a, w)``: exact for a
+    rotation about ``a`` and insensitive to the swing. Differentiable.
 
     Args:
         rotation: (3, 3) rotation matrix.
         axis: (3,) unit axis.
     """
-    trace = rotation[0, 0] + rotation[1, 1] + rotation[2, 2]
-    w = 0.5 * torch.sqrt(torch.clamp(1.0 + trace, min=1e-12))
-    v = torch.stack(
-        [rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]]
-    ) / (4.0 * w)
-    return 2.0 * torch.atan2(v @ axis.to(rotation.dtype), w)
+    from arthoi_bench.render.gaussians import rotmat_to_quat
+
+    quat = rotmat_to_quat(rotation)
+    return 2.0 * torch.atan2(quat[1:] @ axis.to(rotation.dtype), quat[0])
 
 
 def hinge_residual(pose: Tensor, prior: HingePrior, margin_m: float = 0.0) -> Tensor:
@@ -418,8 +416,8 @@ def fit_hinge_prior(
 ) -> HingePrior | None:
     """The joint prior of a part from its poses at frames 0 … t, or None before it applies.
 
-    None until the part has turned ``joint_prior_min_deg`` from frame 0 (then
-    :func:`~arthoi_bench.methods.common.joint_fit.fit_joint` fits the hinge to the poses so far). Only
+    None until the part has turned ``joint_prior_min_deg`` from frame 0 (the rotation threshold of
+    :func:`~arthoi_bench.methods.common.joint_fit.fit_joint`, which fits the hinge to the poses so far). Only
     revolute parts: a prismatic prior was tried and locked a door whose estimate lagged in rotation
     while it translated (docs/arthoi.md).
 
@@ -431,14 +429,13 @@ def fit_hinge_prior(
     """
     from arthoi_bench.methods.common.joint_fit import fit_joint
 
-    stacked = poses.detach().numpy()
-    angles = geodesic_angle(stacked[:, :3, :3], np.broadcast_to(np.eye(3), stacked[:, :3, :3].shape))
-    min_rad = math.radians(config.joint_prior_min_deg)
-    if len(part_points) == 0 or float(np.max(angles)) < min_rad:
+    if len(part_points) == 0:
         return None
     points = part_points.to(torch.float64)
-    joint = fit_joint(stacked, min_rotation_rad=min_rad, reference_point=points.mean(dim=0).numpy())
-    if joint.joint_type != "revolute":
+    min_rad = math.radians(config.joint_prior_min_deg)
+    centroid = points.mean(dim=0).numpy()
+    joint = fit_joint(poses.detach().numpy(), min_rotation_rad=min_rad, reference_point=centroid)
+    if joint.joint_type != "revolute":  # not yet turned min_rad (or not turning at all)
         return None
     stride = max(1, math.ceil(len(points) / max_points))
     return HingePrior(
@@ -576,6 +573,31 @@ class FrameTerms:
     pairs: tuple[Tensor, Tensor, Tensor, Tensor] | None
 
 
+def _tracks_on(
+    tracks_t: np.ndarray, track_gaussians: np.ndarray, track_weights: np.ndarray | None, on_part: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Which of a frame's tracks count for a part: finite and bound to at least one of its Gaussians.
+
+    Args:
+        tracks_t: (M, 2) target pixels, NaN where lost.
+        track_gaussians: (M,) or (M, J) Gaussian indices per track (−1: none).
+        track_weights: (M, J) weights of those Gaussians, or None (uniform).
+        on_part: (N,) bool Gaussians of the part.
+
+    Returns:
+        ``idx`` (M, J) indices, ``weights`` (M, J) zero off the part, ``total`` (M,) their sums and
+        ``keep`` (M,) bool the tracks that count.
+    """
+    idx = np.asarray(track_gaussians, dtype=np.int64)
+    idx = idx[:, None] if idx.ndim == 1 else idx
+    weights = np.ones(idx.shape) if track_weights is None else np.asarray(track_weights, dtype=np.float64)
+    bound = (idx >= 0) & on_part[np.clip(idx, 0, None)]
+    weights = np.where(bound, weights, 0.0)
+    total = weights.sum(axis=1)
+    keep = np.isfinite(np.asarray(tracks_t)).all(axis=1) & (total > 0)
+    return idx, weights, total, keep
+
+
 def frame_terms(
     cloud: CloudTensors,
     is_dynamic: Tensor,
@@ -603,14 +625,7 @@ def frame_terms(
     dyn = torch.as_tensor(is_dynamic, dtype=torch.bool)
     track_ok = None
     if config.use_Ltr and tracks_t is not None and track_gaussians is not None and len(tracks_t) > 0:
-        idx = np.asarray(track_gaussians, dtype=np.int64)
-        idx = idx[:, None] if idx.ndim == 1 else idx
-        weights = np.ones(idx.shape) if track_weights is None else np.asarray(track_weights, dtype=np.float64)
-        dyn_np = dyn.numpy()
-        bound = (idx >= 0) & dyn_np[np.clip(idx, 0, None)]
-        weights = np.where(bound, weights, 0.0)
-        total = weights.sum(axis=1)
-        keep = np.isfinite(np.asarray(tracks_t)).all(axis=1) & (total > 0)
+        idx, weights, total, keep = _tracks_on(tracks_t, track_gaussians, track_weights, dyn.numpy())
         if keep.any():
             track_ok = (
                 torch.as_tensor(np.clip(idx[keep], 0, None)),
@@ -905,22 +920,6 @@ def _adam_on_increment(
     return best_pose, best_gain, history
 
 
-def _usable_tracks(
-    targets: np.ndarray, gaussians: np.ndarray | None, part_of_gaussian: np.ndarray, part: int
-) -> int:
-    """How many of a frame's track targets count for ``part``.
-
-    ``targets`` (M, 2) pixels, NaN where lost; ``gaussians`` (M,) or (M, J) the Gaussians each is bound to
-    (−1: none): a target counts when it is finite and bound to at least one Gaussian of the part.
-    """
-    if gaussians is None or len(targets) == 0:
-        return 0
-    index = np.asarray(gaussians, dtype=np.int64)
-    index = index[:, None] if index.ndim == 1 else index
-    on_part = ((index >= 0) & (part_of_gaussian[np.clip(index, 0, None)] == part)).any(axis=1)
-    return int((on_part & np.isfinite(np.asarray(targets)).all(axis=1)).sum())
-
-
 # ------------------------------------------------------------------------------------------ all frames
 def run_stage1(
     sample: Sample,
@@ -1050,7 +1049,10 @@ def run_stage1_parts(
                     means, quats = transform_gaussians(means, quats, current[j].to(means.dtype), masks[j])
             view = CloudTensors(means, quats, tensors.scales, tensors.opacities, tensors.colors)
             if config.min_part_tracks > 0 and config.use_Ltr and frame_tracks is not None:
-                usable = _usable_tracks(frame_tracks, frame_gaussians, part, k + 1)
+                usable = 0
+                if frame_gaussians is not None:
+                    on_part = _tracks_on(frame_tracks, frame_gaussians, track_weights, masks[k].numpy())[3]
+                    usable = int(on_part.sum())
                 if usable < config.min_part_tracks:  # too few to pin a 6-DoF pose: hold it
                     current[k] = poses[k][-1].clone()
                     held[k, t] = True

@@ -303,7 +303,8 @@ class TrackRefresher:
         n_frames = len(self.video)
         if t + 1 >= n_frames:
             return None
-        culled = self._cull(t, poses) if self.cull_px > 0 or self._facing_on else 0
+        posed = self._posed(poses) if self.cull_px > 0 or self._facing_on else None
+        culled = self._cull(t, *posed) if posed is not None else 0
         live = self.live_tracks(t + 1)
         thinned = live < self.fraction * self._baseline
         rested = t - self._last_seed >= self.min_gap
@@ -314,15 +315,12 @@ class TrackRefresher:
         coverage = part_coverage(
             self.cloud, self.part_of_gaussian, poses, self.K, self.world2cam, width, height, self.backend
         )
-        means = posed_means(self.cloud.means, self.part_of_gaussian, poses)
-        uv, _ = project_points(means, self.K, self.world2cam)
+        uv, turned = posed if posed is not None else self._posed(poses)
+        seen = (coverage.gaussian_weight >= self.min_weight_px) & ~turned
         added = False
         for k in due:
             self._last_seed[k - 1] = t
             region = (coverage.part_weight[k] >= 0.5) & np.asarray(self.object_masks[t], dtype=bool)
-            seen = coverage.gaussian_weight >= self.min_weight_px
-            if self._facing_on:
-                seen &= self._facing(poses) >= np.sin(np.radians(self.grazing_deg))
             candidates = np.flatnonzero(seen & (self.part_of_gaussian == k))
             new = self._seed(t, region, uv, candidates)
             self._baseline[k - 1] = live[k - 1] + new
@@ -336,38 +334,42 @@ class TrackRefresher:
     def _facing_on(self) -> bool:
         return self.normals is not None and self.grazing_deg > 0
 
-    def _facing(self, poses: np.ndarray) -> np.ndarray:
-        """(N,) cosine between each Gaussian's outward normal at ``poses`` and its direction to the camera."""
-        from arthoi_bench.geometry.rotations import invert_transform
+    def _posed(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) projected centres of the Gaussians at ``poses`` and (N,) bool which are turned away.
 
-        normals = np.array(self.normals, dtype=np.float64, copy=True)
-        for k, pose in enumerate(np.asarray(poses, dtype=np.float64), start=1):
-            on_part = self.part_of_gaussian == k
-            normals[on_part] = normals[on_part] @ pose[:3, :3].T
+        Turned away: facing away from the camera or seen within ``grazing_deg`` of edge-on (none
+        without ``normals``).
+        """
         means = posed_means(self.cloud.means, self.part_of_gaussian, poses)
-        camera_centre = invert_transform(np.asarray(self.world2cam, dtype=np.float64))[:3, 3]
-        to_camera = camera_centre - means
-        to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
-        return np.einsum("ij,ij->i", normals, to_camera)
+        uv, _ = project_points(means, self.K, self.world2cam)
+        turned = np.zeros(len(means), dtype=bool)
+        if self._facing_on:
+            from arthoi_bench.geometry.rotations import invert_transform
 
-    def _cull(self, t: int, poses: np.ndarray) -> int:
-        """End, from t + 1 on, moving-part tracks far from their Gaussian or facing away; how many.
+            normals = np.array(self.normals, dtype=np.float64, copy=True)
+            for k, pose in enumerate(np.asarray(poses, dtype=np.float64), start=1):
+                on_part = self.part_of_gaussian == k
+                normals[on_part] = normals[on_part] @ pose[:3, :3].T
+            to_camera = invert_transform(np.asarray(self.world2cam, dtype=np.float64))[:3, 3] - means
+            to_camera /= np.linalg.norm(to_camera, axis=1, keepdims=True)
+            turned = np.einsum("ij,ij->i", normals, to_camera) < np.sin(np.radians(self.grazing_deg))
+        return uv, turned
 
-        Far: over ``cull_px`` from the Gaussian's projection at t; facing away: ``grazing_deg``.
+    def _cull(self, t: int, uv: np.ndarray, turned: np.ndarray) -> int:
+        """End, from t + 1 on, moving-part tracks far from their Gaussian or turned away; how many.
+
+        Far: over ``cull_px`` from the Gaussian's projection ``uv`` (N, 2) at t; turned away: ``turned``
+        (N,) (:meth:`_posed`).
         """
         part = self._track_parts()
         alive = np.isfinite(self.tracks[t]).all(axis=1) & (part > 0)
         if not alive.any():
             return 0
         rows = np.flatnonzero(alive)
-        means = posed_means(self.cloud.means, self.part_of_gaussian, poses)[self.track_gaussians[rows]]
-        uv, _ = project_points(means, self.K, self.world2cam)
-        far = np.zeros(len(rows), dtype=bool)
+        gaussians = self.track_gaussians[rows]
+        far = turned[gaussians]
         if self.cull_px > 0:
-            far = np.linalg.norm(uv - self.tracks[t, rows], axis=1) > self.cull_px
-        if self._facing_on:
-            facing = self._facing(poses)[self.track_gaussians[rows]]
-            far |= facing < np.sin(np.radians(self.grazing_deg))
+            far = far | (np.linalg.norm(uv[gaussians] - self.tracks[t, rows], axis=1) > self.cull_px)
         self.tracks[t + 1 :, rows[far]] = np.nan
         np.add.at(self.n_culled, part[rows[far]] - 1, 1)
         return int(far.sum())
