@@ -4,14 +4,14 @@ Stage I (segmentation, Gaussians, per-frame articulation) runs once per sample a
 arthoi`` runs it (same per-sample seed) and is cached in ``--cache`` (pickles this script writes and
 reads back; point it at a folder of your own); then each variant runs Stage II on it (seeded from the
 run's generator, not its exact stream) and the toolkit's metrics score the result against the sample's
-ground truth. Variants: ``prior`` (the pose
-prior unchanged), ``unsigned`` (the paper's L_c, the default), ``signed`` (``collision_signed``),
+ground truth. Variants: ``prior`` (the pose prior unchanged), ``mesh`` (``collision_mesh``, the default),
+``mesh-body`` (it on every vertex), ``unsigned`` (the paper's L_c), ``signed`` (``collision_signed``),
 ``signed-nofootprint``, ``body`` (the paper's L_c on the hands and ``collision_body`` on the rest of the
-body), ``signed-body`` (both). Any ``-o key=value`` applies to Stage I and every variant (a cache
-holds one Stage I: give each set of Stage I options its own ``--cache``).
+body), ``signed-body`` (both). Any ``-o key=value`` applies to Stage I and every variant (a cache holds
+one Stage I: give each set of Stage I options its own ``--cache``).
 
     python benchmarks/stage2_variants.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache \\
-        --variants prior,unsigned,signed
+        --variants prior,mesh,unsigned
 
 Prints one line per sample and variant, then the means over the samples (contact %, penetration %, foot
 sliding cm), and writes ``<cache>/variants.json``.
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-VARIANTS = ("prior", "unsigned", "signed", "signed-nofootprint", "body", "signed-body")
+VARIANTS = ("prior", "mesh", "mesh-body", "unsigned", "signed", "signed-nofootprint", "body", "signed-body")
 
 
 def _stage1(sample, seed: int, config):  # noqa: ANN001, ANN202 - script helper
@@ -69,7 +69,7 @@ def main() -> None:
     parser.add_argument("--dataset", default="synth-hoi", help="dataset with pose priors (default synth-hoi)")
     parser.add_argument("--samples", default=None, help="comma-separated sample ids (default: all)")
     parser.add_argument("--cache", required=True, help="folder for the cached Stage I results")
-    parser.add_argument("--variants", default="prior,unsigned,signed", help=f"comma-separated of {VARIANTS}")
+    parser.add_argument("--variants", default="prior,mesh,unsigned", help=f"comma-separated of {VARIANTS}")
     parser.add_argument("-o", dest="overrides", action="append", default=[], help="arthoi option KEY=VALUE")
     args = parser.parse_args()
     variants = args.variants.split(",")
@@ -101,14 +101,15 @@ def main() -> None:
             else:
                 s2 = stage2_config(config, stage1["stage2_seed"])
                 s2 = dataclasses.replace(
-                    s2, collision_signed=variant.startswith("signed"), collision_body=variant.endswith("body")
-                )
+                    s2, collision_signed=variant.startswith("signed"),
+                    collision_body=variant.endswith("body"), collision_mesh=variant.startswith("mesh"),
+                )  # fmt: skip
                 if variant == "signed-nofootprint":
                     s2 = dataclasses.replace(s2, collision_footprint_m=0.0)
                 motion = run_human_stage(
                     sample.for_method(()), stage1["cloud"], stage1["part"], stage1["transforms"], s2,
                     np.random.default_rng(stage1["stage2_seed"]), human_gaussians=config.human_gaussians,
-                    backend=config.backend,
+                    backend=config.backend, point_labels=stage1["result"].object_motion.point_labels,
                 ).motion  # fmt: skip
             result = dataclasses.replace(stage1["result"], human_motion=motion)
             values = {

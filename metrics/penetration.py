@@ -167,6 +167,7 @@ class TriangleSurface:
         clusters: (C, S) faces of each cluster of nearby faces (short clusters repeat a face).
         cluster_lower, cluster_upper: (3, C) axis-aligned bounds of each cluster, as rows per axis.
         lower, upper: (3,) axis-aligned bounds of the faces.
+        faces: (F, 3) vertex indices of its faces (those kept: degenerate ones are dropped).
     """
 
     corner_a: np.ndarray
@@ -181,6 +182,7 @@ class TriangleSurface:
     cluster_upper: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    faces: np.ndarray
 
 
 def _cluster_faces(centroids: np.ndarray, size: int = _CLUSTER_SIZE) -> np.ndarray:
@@ -264,6 +266,7 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray) -> TriangleSurface:
         cluster_upper=cluster_upper,
         lower=flat.min(axis=0, initial=np.inf),
         upper=flat.max(axis=0, initial=-np.inf),
+        faces=faces,
     )
 
 
@@ -294,6 +297,38 @@ def _pair_signed_distances(
     sign = np.where(side < 0.0, -1.0, 1.0)
     dist2 = offset[0] * offset[0] + offset[1] * offset[1] + offset[2] * offset[2]
     return dist2.reshape(m, k), sign.reshape(m, k)
+
+
+def nearest_on_faces(
+    points: np.ndarray, surface: TriangleSurface, face_idx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nearest of each point's candidate faces: signed distance, closest point and its pseudo-normal.
+
+    Exact for the candidates given (the caller picks them, e.g. the faces of a point's nearest surface
+    samples); :func:`signed_distance` searches all faces instead.
+
+    Args:
+        points: (M, 3) query points, in the surface's coordinates (metres).
+        surface: the prepared surface.
+        face_idx: (M, K) candidate faces per point (indices into the surface's faces).
+
+    Returns:
+        signed distances (M,) metres (negative inside), closest points (M, 3) and unit pseudo-normals
+        (M, 3) of the closest feature (face, edge or corner), outward.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    face_idx = np.asarray(face_idx, dtype=np.int64).reshape(len(points), -1)
+    d2, sign = _pair_signed_distances(points, surface, face_idx)
+    best = np.argmin(d2, axis=1)
+    rows = np.arange(len(points))
+    face = face_idx[rows, best]
+    a = surface.corner_a[:, face].T
+    closest, feature = closest_points_on_triangles(
+        points, a, a + surface.edge_ab[:, face].T, a + surface.edge_ac[:, face].T
+    )
+    normal = surface.feature_normals[face, feature]
+    normal = normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    return sign[rows, best] * np.sqrt(d2[rows, best]), closest, normal
 
 
 def _box_distance2(points: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -525,6 +560,23 @@ def _split_shells(positions: np.ndarray, faces: np.ndarray) -> list[_Shell]:
     return [sh for sh in shells if not any(sh is m for m in merged)]
 
 
+def solid_shells(positions: np.ndarray, faces: np.ndarray) -> list[_Shell]:
+    """The shells the metric tests a mesh by: welded, edge-connected, closed ones outward, cavities joined.
+
+    Args:
+        positions: (V, 3) vertex positions, metres.
+        faces: (F, 3) vertex indices (welded here; faces collapsed by welding are dropped).
+
+    Returns:
+        The shells; their ``faces`` index ``positions``, ``closed`` says whether each has an inside.
+    """
+    welded = _weld(positions)[np.asarray(faces, dtype=np.int64)]
+    # Faces collapsed by welding have no area and no topology.
+    welded = welded[(welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2])
+                    & (welded[:, 2] != welded[:, 0])]  # fmt: skip
+    return _split_shells(positions, welded) if len(welded) else []
+
+
 class _Target:
     """An object (or scene) split into part groups and shells, with lazily built surfaces.
 
@@ -555,11 +607,7 @@ class _Target:
         group_faces = local[faces]
         group_faces = group_faces[(group_faces >= 0).all(axis=1)]
         reference = self.vertices[0, vertex_ids]
-        welded = _weld(reference)[group_faces]
-        # Faces collapsed by welding have no area and no topology.
-        welded = welded[(welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2])
-                        & (welded[:, 2] != welded[:, 0])]  # fmt: skip
-        shells = _split_shells(reference, welded) if len(welded) else []
+        shells = solid_shells(reference, group_faces)
         posed = self.vertices[:, vertex_ids]
         motions = _rigid_motions(reference, posed, RIGID_TOLERANCE_M) if len(vertex_ids) >= 3 else None
         return _Group(vertex_ids, motions, shells, posed.min(axis=1), posed.max(axis=1))
@@ -1156,11 +1204,13 @@ __all__ = [
     "TriangleSurface",
     "closest_points_on_triangles",
     "floor_penetrations",
+    "nearest_on_faces",
     "object_penetrations",
     "penetration_chois_values",
     "prepare_surface",
     "penetration_values",
     "scene_penetrations",
     "signed_distance",
+    "solid_shells",
     "summarize",
 ]

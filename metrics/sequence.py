@@ -115,7 +115,6 @@ def pose_object(sample: Sample, result: HOIResult) -> tuple[np.ndarray, np.ndarr
         vertices (T, Vo, 3), vertex normals (T, Vo, 3), vertex parts (Vo,).
     """
     import trimesh
-    from scipy.spatial import cKDTree
 
     canonical = sample.canonical_object
     mesh = trimesh.Trimesh(canonical.vertices, canonical.faces, process=False)
@@ -127,8 +126,7 @@ def pose_object(sample: Sample, result: HOIResult) -> tuple[np.ndarray, np.ndarr
         parts = np.zeros(len(vertices), np.int64)
         transforms = np.broadcast_to(np.eye(4), (1, n_frames, 4, 4))
     else:
-        _, nearest = cKDTree(canonical.points).query(vertices)
-        parts = np.asarray(motion.point_labels)[nearest].astype(np.int64)
+        parts = canonical.vertex_parts(motion.point_labels)
         transforms = motion.part_transforms
     posed = np.empty((n_frames, len(vertices), 3))
     posed_normals = np.empty_like(posed)

@@ -368,3 +368,39 @@ def test_posed_surface_moves_points_and_normals_with_their_part() -> None:
     np.testing.assert_allclose(points[0], cloud.means[:2], atol=1e-12)
     np.testing.assert_allclose(points[1], [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
     np.testing.assert_allclose(turned[1], [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+
+
+def test_collision_mesh_keeps_the_hand_out_of_the_object_it_is_pulled_to() -> None:
+    """The toy wrist is pulled to targets 1 cm inside a box: with ``collision_mesh`` it stops outside the
+    surface on every target frame; without it (the paper's L_c, here on no Gaussians) it goes in."""
+    import trimesh
+
+    from arthoi_bench.methods.arthoi.mesh_collision import MeshCollider
+    from arthoi_bench.methods.arthoi.stage2 import Stage2Config, run_stage2
+    from arthoi_bench.metrics.penetration import prepare_surface, signed_distance
+
+    frames = np.arange(6, 14)
+    targets = _wrist_targets(frames, 0.4)
+    goal = targets.targets[0]
+    start = _toy_body({k: torch.as_tensor(v) for k, v in _toy_prior(20).items()})[0][0, WRIST].numpy()
+    approach = (goal - start) / np.linalg.norm(goal - start)
+    centre = goal + 0.09 * approach  # a 20 cm box whose near face is 1 cm before the target
+    box = trimesh.creation.box((0.2, 0.2, 0.2), trimesh.transformations.translation_matrix(centre))
+    rotation = trimesh.geometry.align_vectors([1.0, 0.0, 0.0], approach)  # the near face across the approach
+    box.apply_transform(trimesh.transformations.translation_matrix(centre) @ rotation
+                        @ trimesh.transformations.translation_matrix(-centre))  # fmt: skip
+    collider = MeshCollider(box.vertices, box.faces, np.zeros(len(box.vertices), np.int64),
+                            np.tile(np.eye(4), (1, 20, 1, 1)))  # fmt: skip
+    surface = prepare_surface(np.asarray(box.vertices), np.asarray(box.faces))
+    assert signed_distance(goal[None], surface)[0] == pytest.approx(-0.01, abs=1e-9)
+    config = Stage2Config(iterations=400, batch_frames=8, lr_pose=2e-2, lr_root=1e-3, use_Lr=False)
+    problem = dataclasses.replace(_problem(targets), collider=collider)
+
+    def wrist_depth(params: dict) -> np.ndarray:
+        joints, _ = _toy_body({k: torch.as_tensor(v) for k, v in params.items()})
+        return -signed_distance(joints[frames, WRIST].detach().numpy(), surface)
+
+    kept_out, _ = run_stage2(problem, config)
+    assert wrist_depth(kept_out).max() < 0.0
+    pulled_in, _ = run_stage2(problem, dataclasses.replace(config, collision_mesh=False))
+    assert wrist_depth(pulled_in).max() > 0.005

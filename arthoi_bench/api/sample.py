@@ -105,6 +105,20 @@ class CanonicalObject:
         if len(self.points) == 0:
             raise ValidationError(f"{where}: field 'canonical_object.points' is empty")
 
+    def vertex_parts(self, point_labels: np.ndarray) -> np.ndarray:
+        """(V,) int part of each mesh vertex: the part of its nearest labelled point.
+
+        Methods label :attr:`points`, not vertices; this is the one place the labels move to the mesh
+        (the metrics pose the mesh with it, Stage II's mesh collision uses the same parts).
+
+        Args:
+            point_labels: (P,) int part of each point.
+        """
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(self.points).query(self.vertices)
+        return np.asarray(point_labels)[nearest].astype(np.int64)
+
 
 @dataclass(frozen=True)
 class Scene:

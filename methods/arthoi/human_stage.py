@@ -37,11 +37,12 @@ if TYPE_CHECKING:
     from torch import Tensor
 
     from arthoi_bench.api.sample import Sample
+    from arthoi_bench.methods.arthoi.mesh_collision import MeshCollider
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
 __all__ = [
     "HAND_JOINTS", "HumanSetup", "HumanStageOutput", "differentiable_body", "human_contact_targets",
-    "prepare_human", "run_human_stage",
+    "object_collider", "prepare_human", "run_human_stage",
 ]  # fmt: skip
 
 #: Joints that may touch the object (canonical indices).
@@ -292,6 +293,39 @@ def human_contact_targets(
     )  # fmt: skip
 
 
+def object_collider(
+    sample: Sample,
+    cloud: GaussianCloud,
+    part_of_gaussian: np.ndarray,
+    part_transforms: np.ndarray,
+    point_labels: np.ndarray | None = None,
+    seed: int = 0,
+) -> MeshCollider:
+    """The sample's canonical mesh, its vertices labelled as the metrics label them, posed by Stage I.
+
+    Args: as :func:`run_human_stage` (``seed`` places the collider's surface samples).
+
+    Raises:
+        ValidationError: the canonical object has no faces.
+    """
+    from scipy.spatial import cKDTree
+
+    from arthoi_bench.methods.arthoi.mesh_collision import MeshCollider
+
+    canonical = sample.canonical_object
+    if len(canonical.faces) == 0:
+        raise ValidationError(
+            f"sample '{sample.id}': field 'canonical_object.faces' is empty, and Stage II's collision_mesh "
+            "needs the object's mesh; run with -o collision_mesh=false (the paper's L_c on Gaussians)"
+        )
+    if point_labels is None:
+        _, nearest = cKDTree(cloud.means).query(canonical.points)
+        point_labels = np.asarray(part_of_gaussian, dtype=np.int64)[nearest]
+    return MeshCollider(
+        canonical.vertices, canonical.faces, canonical.vertex_parts(point_labels), part_transforms, seed=seed
+    )
+
+
 def run_human_stage(
     sample: Sample,
     cloud: GaussianCloud,
@@ -302,6 +336,7 @@ def run_human_stage(
     human_gaussians: int = 3000,
     collision_points: int = 400,
     backend: str = "auto",
+    point_labels: np.ndarray | None = None,
 ) -> HumanStageOutput:
     """Stage II for one sample (see the module docstring).
 
@@ -315,9 +350,13 @@ def run_human_stage(
         human_gaussians: Gaussians on the body for L_r^h (0: no L_r^h).
         collision_points: object points per frame for L_c (moving parts' Gaussians, subsampled).
         backend: rasterizer backend.
+        point_labels: (P,) int part of each canonical point, as the result reports them (the mesh of
+            ``collision_mesh`` is posed with them, as the metrics pose it); None: each point takes the
+            part of its nearest Gaussian.
 
     Raises:
-        ValidationError: the sample has no pose prior or no human masks.
+        ValidationError: the sample has no pose prior or no human masks, or ``collision_mesh`` is on and
+            the canonical object has no faces.
     """
     setup = prepare_human(sample, part_of_gaussian, config, rng, human_gaussians, collision_points, backend)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
@@ -334,6 +373,10 @@ def run_human_stage(
         else:
             surface, surface_normals = posed_surface(sample, cloud, part, transforms, np.arange(len(part)))
 
+    collider = None
+    if config.collision_mesh:
+        collider = object_collider(sample, cloud, part, transforms, point_labels, config.seed)
+
     prior = sample.pose_prior
     problem = Stage2Problem(
         body=setup.body, prior={k: np.asarray(v, dtype=np.float64) for k, v in prior.params.items()},
@@ -344,6 +387,7 @@ def run_human_stage(
         body_vertices=setup.others if surface is not None else None,
         surface_points=None if surface is None else surface.__getitem__,
         surface_normals=None if surface_normals is None else surface_normals.__getitem__,
+        collider=collider,
     )  # fmt: skip
     refined, curve = run_stage2(problem, config)
     motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))

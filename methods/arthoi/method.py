@@ -248,6 +248,12 @@ class ArthoiConfig(StageOptions):
         metadata={"help": "Stage II: L_c also pushes the rest of the body out of every object part (signed; "
                   "beyond the paper; docs/arthoi.md)"},
     )  # fmt: skip
+    collision_mesh: bool = field(
+        default=True,
+        metadata={"help": "Stage II: L_c keeps the hands (with collision_body every vertex) out of the "
+                  "object's mesh posed by Stage I, instead of the paper's hinge on Gaussians (beyond the "
+                  "paper; not in joint_opt; docs/arthoi.md)"},
+    )  # fmt: skip
     joint_opt: bool = field(
         default=False,
         metadata={"help": "optimise object and human together in one stage (the paper's joint_opt ablation)"},
@@ -298,7 +304,8 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         iterations=config.human_iterations, batch_frames=config.human_batch_frames, lambda_k=config.lambda_k,
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
         lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
-        collision_signed=config.collision_signed, collision_body=config.collision_body, seed=seed,
+        collision_signed=config.collision_signed, collision_body=config.collision_body,
+        collision_mesh=config.collision_mesh, seed=seed,
     )  # fmt: skip
 
 
@@ -596,10 +603,12 @@ def _human_stage(
     ctx: RunContext,
     timings: dict[str, float],
     diagnostics: dict[str, Any],
+    point_labels: np.ndarray | None,
 ) -> HumanMotion | None:
     """Stage II when the sample has a pose prior and human masks (and ``human_stage``); None otherwise.
 
-    Fills ``timings["stage2"]`` and the Stage II diagnostics in place.
+    ``point_labels`` (P,): the result's part of each canonical point (``collision_mesh`` poses the mesh
+    with them). Fills ``timings["stage2"]`` and the Stage II diagnostics in place.
     """
     if sample.pose_prior is None or sample.masks.human is None:
         return None
@@ -611,7 +620,7 @@ def _human_stage(
     tic = time.perf_counter()
     human = run_human_stage(
         sample, cloud, part_of_gaussian, transforms, stage2_config(config, int(ctx.rng.integers(2**31))),
-        ctx.rng, human_gaussians=config.human_gaussians, backend=config.backend,
+        ctx.rng, human_gaussians=config.human_gaussians, backend=config.backend, point_labels=point_labels,
     )  # fmt: skip
     timings["stage2"] = time.perf_counter() - tic
     n_targets, n_contact = len(human.targets.targets), int(human.targets.contact_frames.sum())
@@ -732,8 +741,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         static = _static_result(sample, 1, timings, diagnostics)
         still = np.zeros(len(cloud), dtype=np.int64)  # one static part: no contact frames, no targets
         human_motion = _human_stage(
-            sample, cloud, still, static.object_motion.part_transforms, config, ctx, timings, diagnostics
-        )
+            sample, cloud, still, static.object_motion.part_transforms, config, ctx, timings, diagnostics,
+            static.object_motion.point_labels,
+        )  # fmt: skip
         timings["total"] = time.perf_counter() - start
         return dataclasses.replace(static, human_motion=human_motion)
 
@@ -774,7 +784,7 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         timings["outputs"] = time.perf_counter() - tic
         diagnostics["outputs"] = outputs
     human_motion = _human_stage(
-        sample, cloud, part_of_gaussian, transforms, config, ctx, timings, diagnostics
+        sample, cloud, part_of_gaussian, transforms, config, ctx, timings, diagnostics, point_part
     )
     joint_names = ", ".join(j.joint_type if j is not None else "none" for j in joints)
     ctx.log(

@@ -32,6 +32,8 @@ from arthoi_bench.geometry.camera import project_points
 if TYPE_CHECKING:
     from torch import Tensor
 
+    from arthoi_bench.methods.arthoi.mesh_collision import MeshCollider
+
 __all__ = [
     "ContactTargets",
     "Stage2Config",
@@ -451,6 +453,15 @@ class Stage2Config:
     collision_body_reach_m: float = field(
         default=0.10, metadata={"help": "collision_body: object points within this of a vertex count, metres"}
     )
+    collision_mesh: bool = field(
+        default=True,
+        metadata={"help": "L_c against the object's mesh posed by Stage I: a vertex inside a solid, or "
+                  "within mesh_clearance_m of it, is pushed out along the surface normal (instead of the "
+                  "paper's hinge on Gaussians; beyond the paper; hands, with collision_body every vertex)"},
+    )  # fmt: skip
+    mesh_clearance_m: float = field(
+        default=0.002, metadata={"help": "collision_mesh: distance kept from the object's surface, metres"}
+    )
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -545,6 +556,7 @@ class Stage2Problem:
         body_vertices: (V_b,) the other body vertices (``collision_body``), or None.
         surface_points: t ↦ (S, 3) every object Gaussian at frame t (``collision_body``), or None.
         surface_normals: t ↦ (S, 3) their outward normals, or None.
+        collider: the object's mesh posed by Stage I (``collision_mesh``), or None.
     """
 
     body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
@@ -560,6 +572,7 @@ class Stage2Problem:
     body_vertices: np.ndarray | None = None
     surface_points: Callable[[int], np.ndarray] | None = None
     surface_normals: Callable[[int], np.ndarray] | None = None
+    collider: MeshCollider | None = None
 
 
 @dataclass(frozen=True)
@@ -617,8 +630,10 @@ def human_window_loss(
             None: ``problem.object_normals``).
 
     Returns:
-        ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar (``collision_body``: L_c
-        adds the signed term of the other body vertices against ``problem.surface_points``).
+        ``λ_p L_p + λ_k L_k + λ_s L_s + λ_fs L_fs + λ_c L_c + λ_r L_r^h``, scalar. L_c: with
+        ``collision_mesh`` and ``problem.collider``, the mesh term on the hands (every vertex with
+        ``collision_body``); else the paper's hinge (or the signed form) on the hands, and with
+        ``collision_body`` the signed term of the other vertices against ``problem.surface_points``.
     """
     import torch
 
@@ -637,11 +652,19 @@ def human_window_loss(
         for side, name in enumerate(("left_foot", "right_foot")):
             intervals = contact_intervals(np.asarray(problem.foot_contacts)[frames, side])
             loss = loss + config.lambda_fs * foot_sliding_loss(vertices[:, tensors.feet[name]], intervals)
-    if object_points is None and problem.object_points is not None:
+    mesh_term = config.collision_mesh and problem.collider is not None
+    if object_points is None and problem.object_points is not None and not mesh_term:
         object_points = torch.stack([torch.as_tensor(problem.object_points(int(t))) for t in frames])
         if problem.object_normals is not None:
             object_normals = torch.stack([torch.as_tensor(problem.object_normals(int(t))) for t in frames])
-    if object_points is not None and len(tensors.hands):
+    if mesh_term:
+        from arthoi_bench.methods.arthoi.mesh_collision import mesh_collision_loss
+
+        tested = vertices if config.collision_body else vertices[:, tensors.hands]
+        loss = loss + config.lambda_c * mesh_collision_loss(
+            tested, frames, problem.collider, config.mesh_clearance_m
+        )
+    elif object_points is not None and len(tensors.hands):
         hands = vertices[:, tensors.hands]
         if config.collision_signed and object_normals is not None:
             collision = signed_collision_loss(
@@ -651,7 +674,8 @@ def human_window_loss(
         else:
             collision = collision_loss(hands, object_points, config.collision_delta_m)
         loss = loss + config.lambda_c * collision
-    if config.collision_body and problem.surface_points is not None and problem.surface_normals is not None:
+    surfaces = problem.surface_points is not None and problem.surface_normals is not None
+    if config.collision_body and not mesh_term and surfaces:
         if len(tensors.body):
             surface = torch.stack([torch.as_tensor(problem.surface_points(int(t))) for t in frames])
             normals = torch.stack([torch.as_tensor(problem.surface_normals(int(t))) for t in frames])
