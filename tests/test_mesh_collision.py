@@ -62,6 +62,21 @@ def test_query_gives_the_exact_signed_distance_to_the_union_of_solids() -> None:
     assert depth[0] < -0.005
 
 
+def test_an_open_shell_has_an_inside_only_within_its_bounds() -> None:
+    """A box without its top (an open shell, as the metric treats it): a point in the box is inside it, one
+    behind its bottom (outside the bounds) is outside, at its distance."""
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    keep = box.face_normals[:, 2] < 0.5  # drop the two top triangles
+    vertices, faces = np.asarray(box.vertices), np.asarray(box.faces)[keep]
+    assert not solid_shells(vertices, faces)[0].closed
+    collider = MeshCollider(vertices, faces, np.zeros(len(vertices), np.int64), np.eye(4)[None, None])
+    points = np.array([[0.0, 0.0, -0.09], [0.0, 0.0, -0.11]])
+    _, column, signed, _, normal = collider.query(points[None], np.array([0]), below_m=0.02)
+    np.testing.assert_array_equal(column, [0, 1])
+    np.testing.assert_allclose(signed, [-0.01, 0.01], atol=1e-12)
+    np.testing.assert_allclose(normal[1], [0.0, 0.0, -1.0], atol=1e-12)  # pushes it further away
+
+
 def test_query_follows_the_part_transforms() -> None:
     """Frame 1 turns the door 60° about a vertical hinge at its edge: a point carried with it keeps its
     signed distance, the closest point and the normal turn with it; the fixed box stays."""
@@ -95,7 +110,7 @@ def test_mesh_collision_loss_value_and_gradient() -> None:
     loss.backward()
     np.testing.assert_allclose(vertices.grad.numpy(), [[[0.0, 0.0, -1.0], [0.0, 0.0, 0.0]]], atol=1e-12)
     far = torch.tensor([[[1.0, 1.0, 1.0]]], dtype=torch.float64, requires_grad=True)
-    assert float(mesh_collision_loss(far, np.array([0]), collider)) == 0.0
+    assert float(mesh_collision_loss(far, np.array([0]), collider).detach()) == 0.0
 
 
 def test_object_collider_labels_the_mesh_as_the_metrics_do_and_needs_faces() -> None:

@@ -21,6 +21,8 @@ pseudo-normal (both held fixed for the step)::
 ε the clearance (``collision_clearance_m``). ``n · (v − c)`` is d(v) on a face and has its sign on an edge
 or a corner, so the gradient pushes a vertex out of the solid, or off the surface to ε, along the normal.
 
+An open shell (not closed) has an inside only within its bounds, as the metric counts it.
+
 Limits: a vertex farther than ``reach_m`` from every surface sample is not tested (one deep inside a
 thick solid is missed; hands start outside and move by millimetres per step); a point inside one shell
 but nearer another shell's surface may be taken as outside.
@@ -54,6 +56,8 @@ class _Shell:
         sample_face: (S,) face of each sample in ``surface``.
         ring: (F, R) the faces sharing a vertex with each face (itself included; short rows repeat it).
         lower, upper: (3,) bounds of its faces, metres.
+        closed: whether it has an inside; an open shell's inside is only within its bounds (the metric's
+            rule).
     """
 
     surface: TriangleSurface
@@ -62,6 +66,7 @@ class _Shell:
     ring: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    closed: bool
 
 
 def _face_rings(faces: np.ndarray) -> np.ndarray:
@@ -139,15 +144,9 @@ class MeshCollider:
                 if len(surface.ab2) == 0:
                     continue
                 face, point = _face_samples(surface, spacing_m, rng)
+                rings = _face_rings(surface.faces)
                 shells.append(
-                    _Shell(
-                        surface,
-                        cKDTree(point),
-                        face,
-                        _face_rings(surface.faces),
-                        surface.lower,
-                        surface.upper,
-                    )
+                    _Shell(surface, cKDTree(point), face, rings, surface.lower, surface.upper, shell.closed)
                 )
             if shells:
                 self.parts[int(part)] = shells
@@ -200,6 +199,10 @@ class MeshCollider:
                     faces = shell.sample_face[np.where(np.isfinite(distance), sample, sample[:, :1])]
                     faces = np.concatenate([faces, shell.ring[faces[:, 0]]], axis=1)
                     signed, point, direction = nearest_on_faces(local[index], shell.surface, faces)
+                    if not shell.closed:  # behind an open surface but outside its bounds is outside
+                        within = (local[index] >= shell.lower) & (local[index] <= shell.upper)
+                        flip = ~within.all(axis=1) & (signed < 0)
+                        signed[flip], direction[flip] = -signed[flip], -direction[flip]
                     better = signed < best[row, index]
                     chosen = index[better]
                     best[row, chosen] = signed[better]
