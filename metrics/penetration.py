@@ -270,7 +270,7 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray) -> TriangleSurface:
     )
 
 
-def _pair_signed_distances(
+def face_signed_distances(
     points: np.ndarray, surface: TriangleSurface, face_idx: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Signed distance of each point to each of its candidate faces.
@@ -318,7 +318,7 @@ def nearest_on_faces(
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     face_idx = np.asarray(face_idx, dtype=np.int64).reshape(len(points), -1)
-    d2, sign = _pair_signed_distances(points, surface, face_idx)
+    d2, sign = face_signed_distances(points, surface, face_idx)
     best = np.argmin(d2, axis=1)
     rows = np.arange(len(points))
     face = face_idx[rows, best]
@@ -380,7 +380,7 @@ def signed_distance(points: np.ndarray, surface: TriangleSurface, exhaustive: bo
         everything = np.arange(n_faces)
         for start in range(0, n_points, max(1, _PAIR_BUDGET // n_faces)):
             rows = np.arange(start, min(start + max(1, _PAIR_BUDGET // n_faces), n_points))
-            d2, sign = _pair_signed_distances(
+            d2, sign = face_signed_distances(
                 points[rows], surface, np.broadcast_to(everything, (rows.size, n_faces))
             )
             _update_best(rows, d2, sign, best_d2, best_sign)
@@ -398,14 +398,14 @@ def signed_distance(points: np.ndarray, surface: TriangleSurface, exhaustive: bo
             local, nearest = local[useful], nearest[useful]
             if local.size == 0:
                 break
-            d2, sign = _pair_signed_distances(points[rows[local]], surface, surface.clusters[nearest])
+            d2, sign = face_signed_distances(points[rows[local]], surface, surface.clusters[nearest])
             _update_best(rows[local], d2, sign, best_d2, best_sign)
             bound[local, nearest] = np.inf  # evaluated
         # Then every box still nearer than the best face so far.
         cand_row, cand_cluster = np.nonzero(bound < best_d2[rows][:, None])
         for k in range(0, cand_row.size, pair_chunk):
             r, c = cand_row[k : k + pair_chunk], cand_cluster[k : k + pair_chunk]
-            d2, sign = _pair_signed_distances(points[rows[r]], surface, surface.clusters[c])
+            d2, sign = face_signed_distances(points[rows[r]], surface, surface.clusters[c])
             _update_best(rows[r], d2, sign, best_d2, best_sign)
     return best_sign * np.sqrt(best_d2)
 
@@ -1203,6 +1203,7 @@ __all__ = [
     "Penetrations",
     "TriangleSurface",
     "closest_points_on_triangles",
+    "face_signed_distances",
     "floor_penetrations",
     "nearest_on_faces",
     "object_penetrations",

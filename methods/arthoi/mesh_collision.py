@@ -47,26 +47,66 @@ __all__ = ["MeshCollider", "mesh_collision_loss"]
 
 
 @dataclass(frozen=True)
-class _Shell:
-    """One solid shell of a part and its surface samples (canonical coordinates).
+class _PartMesh:
+    """One part's solid shells as one surface (canonical coordinates), with samples that index it.
+
+    Every shell has its own copy of its vertices, so no edge or corner pseudo-normal mixes two shells.
 
     Attributes:
-        surface: the prepared shell.
-        tree: k-d tree over its samples.
-        sample_face: (S,) face of each sample in ``surface``.
+        surface: the prepared faces of all the part's shells.
+        face_shell: (F,) shell of each face of ``surface``.
+        shell_lower, shell_upper: (S, 3) bounds of each shell, metres.
+        shell_closed: (S,) whether each shell has an inside (an open one's is only within its bounds, the
+            metric's rule).
+        tree: k-d tree over the surface samples; sample_face: (N,) face of each sample.
         ring: (F, R) the faces sharing a vertex with each face (itself included; short rows repeat it).
-        lower, upper: (3,) bounds of its faces, metres.
-        closed: whether it has an inside; an open shell's inside is only within its bounds (the metric's
-            rule).
+        lower, upper: (3,) bounds of the part, metres.
     """
 
     surface: TriangleSurface
+    face_shell: np.ndarray
+    shell_lower: np.ndarray
+    shell_upper: np.ndarray
+    shell_closed: np.ndarray
     tree: object
     sample_face: np.ndarray
     ring: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    closed: bool
+
+
+def _part_mesh(vertices: np.ndarray, shells: list, spacing_m: float, rng: np.random.Generator):  # noqa: ANN202
+    """The :class:`_PartMesh` of one part's shells (None without a face of any area)."""
+    from scipy.spatial import cKDTree
+
+    from arthoi_bench.metrics.penetration import prepare_surface
+
+    positions, shell_faces, vertex_shell, closed = [], [], [], []
+    offset = 0
+    for index, shell in enumerate(shells):
+        used, local = np.unique(shell.faces, return_inverse=True)
+        positions.append(vertices[used])
+        shell_faces.append(local.reshape(-1, 3) + offset)
+        vertex_shell.append(np.full(len(used), index))
+        closed.append(shell.closed)
+        offset += len(used)
+    if not positions:
+        return None
+    positions, vertex_shell = np.concatenate(positions), np.concatenate(vertex_shell)
+    surface = prepare_surface(positions, np.concatenate(shell_faces))
+    if len(surface.ab2) == 0:
+        return None
+    face_shell = vertex_shell[surface.faces[:, 0]]
+    n_shells = len(closed)
+    lower, upper = np.full((n_shells, 3), np.inf), np.full((n_shells, 3), -np.inf)
+    corners = positions[surface.faces]  # (F, 3, 3)
+    np.minimum.at(lower, face_shell, corners.min(axis=1))
+    np.maximum.at(upper, face_shell, corners.max(axis=1))
+    sample_face, samples = _face_samples(surface, spacing_m, rng)
+    return _PartMesh(
+        surface, face_shell, lower, upper, np.asarray(closed), cKDTree(samples), sample_face,
+        _face_rings(surface.faces), surface.lower, surface.upper,
+    )  # fmt: skip
 
 
 def _face_rings(faces: np.ndarray) -> np.ndarray:
@@ -105,8 +145,9 @@ class MeshCollider:
     Args:
         vertices: (V, 3) canonical mesh vertices, metres.
         faces: (F, 3) vertex indices.
-        vertex_parts: (V,) int part of each vertex (:meth:`CanonicalObject.vertex_parts`); a face goes to
-            the part of its first vertex.
+        vertex_parts: (V,) int part of each vertex (:meth:`CanonicalObject.vertex_parts`); the mesh is
+            split into the metric's shells first and each shell moves with the part most of its vertices
+            are on (the metric stretches a shell whose vertices disagree; here it stays rigid).
         part_transforms: (K + 1, T, 4, 4) canonical → world transform of each part per frame.
         spacing_m: surface-sample spacing, metres.
         reach_m: vertices farther than this from every sample of a part are not tested against it.
@@ -125,9 +166,7 @@ class MeshCollider:
         k_samples: int = 8,
         seed: int = 0,
     ) -> None:
-        from scipy.spatial import cKDTree
-
-        from arthoi_bench.metrics.penetration import prepare_surface, solid_shells
+        from arthoi_bench.metrics.penetration import solid_shells
 
         vertices = np.asarray(vertices, dtype=np.float64)
         faces = np.asarray(faces, dtype=np.int64)
@@ -135,21 +174,15 @@ class MeshCollider:
         self.transforms = np.asarray(part_transforms, dtype=np.float64)
         self.reach_m, self.k_samples = float(reach_m), int(k_samples)
         rng = np.random.default_rng(seed)
-        face_part = vertex_parts[faces[:, 0]] if len(faces) else np.zeros(0, np.int64)
-        self.parts: dict[int, list[_Shell]] = {}
-        for part in np.unique(face_part):
-            shells = []
-            for shell in solid_shells(vertices, faces[face_part == part]):
-                surface = prepare_surface(vertices, shell.faces)
-                if len(surface.ab2) == 0:
-                    continue
-                face, point = _face_samples(surface, spacing_m, rng)
-                rings = _face_rings(surface.faces)
-                shells.append(
-                    _Shell(surface, cKDTree(point), face, rings, surface.lower, surface.upper, shell.closed)
-                )
-            if shells:
-                self.parts[int(part)] = shells
+        shells = solid_shells(vertices, faces) if len(faces) else []
+        # A shell moves with the part most of its vertices are on (labels need not follow the mesh).
+        shell_part = np.array([np.bincount(vertex_parts[np.unique(sh.faces)]).argmax() for sh in shells], int)
+        self.parts: dict[int, _PartMesh] = {}
+        for part in np.unique(shell_part):
+            mine = [sh for sh, k in zip(shells, shell_part, strict=True) if k == part]
+            mesh = _part_mesh(vertices, mine, spacing_m, rng)
+            if mesh is not None:
+                self.parts[int(part)] = mesh
         if int(max(self.parts, default=0)) >= self.transforms.shape[0]:
             raise ValueError(
                 f"MeshCollider: mesh part {max(self.parts)} has no transform "
@@ -171,45 +204,78 @@ class MeshCollider:
             signed distances to the union of the object's solids (negative inside), (m, 3) closest points
             and (m, 3) outward unit normals there, world.
         """
-        from arthoi_bench.metrics.penetration import nearest_on_faces
-
         points = np.asarray(points, dtype=np.float64)
         n_rows, n_points = points.shape[:2]
         best = np.full((n_rows, n_points), np.inf)
         closest = np.zeros((n_rows, n_points, 3))
         normal = np.zeros((n_rows, n_points, 3))
-        for part, shells in self.parts.items():
+        for part, mesh in self.parts.items():
             for row, frame in enumerate(np.asarray(frames, dtype=np.int64)):
                 pose = self.transforms[part, frame]
                 local = (points[row] - pose[:3, 3]) @ pose[:3, :3]  # Rᵀ (p − t)
-                for shell in shells:
-                    near_box = (local > shell.lower - self.reach_m) & (local < shell.upper + self.reach_m)
-                    index = np.flatnonzero(near_box.all(axis=1))
-                    if len(index) == 0:
-                        continue
-                    k = min(self.k_samples, shell.tree.n)
-                    distance, sample = shell.tree.query(local[index], k=k, distance_upper_bound=self.reach_m)
-                    distance, sample = distance.reshape(len(index), k), sample.reshape(len(index), k)
-                    reached = np.isfinite(distance[:, 0])
-                    index, sample, distance = index[reached], sample[reached], distance[reached]
-                    if len(index) == 0:
-                        continue
-                    # Candidates: the faces of the nearest samples (misses repeat the nearest one's face)
-                    # and every face touching the nearest one's (the far side of an edge it is near).
-                    faces = shell.sample_face[np.where(np.isfinite(distance), sample, sample[:, :1])]
-                    faces = np.concatenate([faces, shell.ring[faces[:, 0]]], axis=1)
-                    signed, point, direction = nearest_on_faces(local[index], shell.surface, faces)
-                    if not shell.closed:  # behind an open surface but outside its bounds is outside
-                        within = (local[index] >= shell.lower) & (local[index] <= shell.upper)
-                        flip = ~within.all(axis=1) & (signed < 0)
-                        signed[flip], direction[flip] = -signed[flip], -direction[flip]
-                    better = signed < best[row, index]
-                    chosen = index[better]
-                    best[row, chosen] = signed[better]
-                    closest[row, chosen] = point[better] @ pose[:3, :3].T + pose[:3, 3]
-                    normal[row, chosen] = direction[better] @ pose[:3, :3].T
+                index = self._near(mesh, local)
+                if len(index) == 0:
+                    continue
+                signed, point, direction = self._signed(mesh, local[index], self.k_samples)
+                better = signed < best[row, index]
+                chosen = index[better]
+                best[row, chosen] = signed[better]
+                closest[row, chosen] = point[better] @ pose[:3, :3].T + pose[:3, 3]
+                normal[row, chosen] = direction[better] @ pose[:3, :3].T
         row, column = np.nonzero(best < below_m)
         return row, column, best[row, column], closest[row, column], normal[row, column]
+
+    def _near(self, mesh: _PartMesh, local: np.ndarray) -> np.ndarray:
+        """Indices of the (N, 3) part-frame points within ``reach_m`` of the part's box."""
+        near = (local > mesh.lower - self.reach_m) & (local < mesh.upper + self.reach_m)
+        return np.flatnonzero(near.all(axis=1))
+
+    def _signed(
+        self, mesh: _PartMesh, local: np.ndarray, k: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Signed distance to the union of the part's solids, closest point and normal, per (M, 3) point.
+
+        Points farther than ``reach_m`` from every sample get +inf. Candidates: the faces of the k nearest
+        samples and every face touching the nearest one's (the far side of an edge it is near); per shell
+        the nearest candidate gives the shell's signed distance, and the union's is the least over shells.
+        """
+        from arthoi_bench.metrics.penetration import face_signed_distances, nearest_on_faces
+
+        n = len(local)
+        signed, closest, normal = np.full(n, np.inf), np.zeros((n, 3)), np.zeros((n, 3))
+        k = min(k, mesh.tree.n)
+        distance, sample = mesh.tree.query(local, k=k, distance_upper_bound=self.reach_m)
+        distance, sample = distance.reshape(n, k), sample.reshape(n, k)
+        reached = np.flatnonzero(np.isfinite(distance[:, 0]))
+        if len(reached) == 0:
+            return signed, closest, normal
+        points, distance, sample = local[reached], distance[reached], sample[reached]
+        faces = mesh.sample_face[np.where(np.isfinite(distance), sample, sample[:, :1])]
+        faces = np.concatenate([faces, mesh.ring[faces[:, 0]]], axis=1)  # (M, C)
+        d2, side = face_signed_distances(points, mesh.surface, faces)
+        shell = mesh.face_shell[faces]
+        # An open shell has an inside only within its bounds.
+        query = points[:, None]
+        within = ((query >= mesh.shell_lower[shell]) & (query <= mesh.shell_upper[shell])).all(axis=-1)
+        side = np.where(~mesh.shell_closed[shell] & ~within & (side < 0), 1.0, side)
+        rows = np.repeat(np.arange(len(points)), faces.shape[1])
+        d2, side, shell, faces = d2.ravel(), side.ravel(), shell.ravel(), faces.ravel()
+        # Per (point, shell) the nearest candidate; then per point the least signed distance over shells.
+        order = np.lexsort((d2, shell, rows))
+        first = np.ones(len(order), bool)
+        first[1:] = (rows[order][1:] != rows[order][:-1]) | (shell[order][1:] != shell[order][:-1])
+        pick = order[first]
+        value = side[pick] * np.sqrt(d2[pick])
+        order = np.lexsort((value, rows[pick]))
+        lead = np.ones(len(order), bool)
+        lead[1:] = rows[pick][order][1:] != rows[pick][order][:-1]
+        pick, value = pick[order][lead], value[order][lead]
+        _, point, direction = nearest_on_faces(points, mesh.surface, faces[pick][:, None])
+        # Outside an open shell's bounds but behind it: the normal turns towards the point.
+        away = (value > 0) & (np.einsum("ij,ij->i", points - point, direction) < 0)
+        direction[away] = -direction[away]
+        signed[reached], closest[reached], normal[reached] = value, point, direction
+        return signed, closest, normal
 
 
 def mesh_collision_loss(
