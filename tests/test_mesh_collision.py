@@ -77,6 +77,24 @@ def test_an_open_shell_has_an_inside_only_within_its_bounds() -> None:
     np.testing.assert_allclose(normal[1], [0.0, 0.0, -1.0], atol=1e-12)  # pushes it further away
 
 
+def test_a_solid_the_labels_cut_is_split_into_open_pieces_that_move_with_their_parts() -> None:
+    """Labels need not follow the mesh: a door with the corners of one end labelled static becomes an open
+    piece on each part (the metric would stretch the faces between them); the rest of the door still moves
+    with part 1, and a point inside it, within that piece's bounds, is inside."""
+    vertices, faces, parts = _two_part_object()
+    parts = parts.copy()
+    door = np.flatnonzero(parts == 1)[: len(trimesh.creation.box().subdivide().vertices)]
+    parts[door[vertices[door, 0] < -0.29]] = 0  # the door's left end
+    transforms = np.tile(np.eye(4), (2, 2, 1, 1))
+    transforms[1, 1, :3, 3] = [0.0, 0.5, 0.0]  # frame 1: the door moves 0.5 m along y
+    collider = MeshCollider(vertices, faces, parts, transforms)
+    assert not collider.parts[1].shell_closed.all() and not collider.parts[0].shell_closed.all()
+    centre = np.array([[[0.0, 0.5, 0.0]]])  # inside the moved door
+    _, column, signed, _, _ = collider.query(centre, np.array([1]), below_m=0.0)
+    np.testing.assert_array_equal(column, [0])
+    np.testing.assert_allclose(signed, [-0.02], atol=1e-12)
+
+
 def test_query_follows_the_part_transforms() -> None:
     """Frame 1 turns the door 60° about a vertical hinge at its edge: a point carried with it keeps its
     signed distance, the closest point and the normal turn with it; the fixed box stays."""

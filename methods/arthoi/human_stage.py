@@ -9,7 +9,9 @@ Stage I recovered (Gaussians, their parts, the parts' transforms) and the pieces
 3. the contact targets (:func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`) for the hand
    joints (wrists and middle-finger bases);
 4. human Gaussians fitted to frame 0 for L_r^h;
-5. :func:`~arthoi_bench.methods.arthoi.stage2.run_stage2` over the body model's differentiable path.
+5. with ``collision_mesh`` (default), the canonical mesh posed by Stage I for L_c
+   (:class:`~arthoi_bench.methods.arthoi.mesh_collision.MeshCollider`, :func:`object_collider`);
+6. :func:`~arthoi_bench.methods.arthoi.stage2.run_stage2` over the body model's differentiable path.
 
 Body models with a differentiable path: ``anny`` (``transl``, ``global_orient``, ``pose``; constant
 ``phenotype``), ``smplx`` (``transl``, ``global_orient``, ``body_pose``; constant ``betas``), and any

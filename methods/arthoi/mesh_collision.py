@@ -146,8 +146,9 @@ class MeshCollider:
         vertices: (V, 3) canonical mesh vertices, metres.
         faces: (F, 3) vertex indices.
         vertex_parts: (V,) int part of each vertex (:meth:`CanonicalObject.vertex_parts`); the mesh is
-            split into the metric's shells first and each shell moves with the part most of its vertices
-            are on (the metric stretches a shell whose vertices disagree; here it stays rigid).
+            split into the metric's shells first, and a shell whose vertices are on one part moves with
+            it; one the labels cut (the metric stretches its faces between the parts) is split by the
+            majority label of each face into open pieces, each moving with its part.
         part_transforms: (K + 1, T, 4, 4) canonical → world transform of each part per frame.
         spacing_m: surface-sample spacing, metres.
         reach_m: vertices farther than this from every sample of a part are not tested against it.
@@ -174,15 +175,23 @@ class MeshCollider:
         self.transforms = np.asarray(part_transforms, dtype=np.float64)
         self.reach_m, self.k_samples = float(reach_m), int(k_samples)
         rng = np.random.default_rng(seed)
-        shells = solid_shells(vertices, faces) if len(faces) else []
-        # A shell moves with the part most of its vertices are on (labels need not follow the mesh).
-        shell_part = np.array([np.bincount(vertex_parts[np.unique(sh.faces)]).argmax() for sh in shells], int)
+        by_part: dict[int, list] = {}
+        for shell in solid_shells(vertices, faces) if len(faces) else []:
+            labels = vertex_parts[shell.faces]  # (F, 3)
+            if (labels == labels[0, 0]).all():  # the whole solid moves with its part
+                by_part.setdefault(int(labels[0, 0]), []).append(shell)
+                continue
+            # Labels that cut a solid: the metric stretches its faces between the parts; here each part
+            # takes the faces most of whose corners it holds, as open pieces (inside only within bounds).
+            face_part = np.array([np.bincount(row).argmax() for row in labels])
+            for part in np.unique(face_part):
+                pieces = solid_shells(vertices, shell.faces[face_part == part])
+                by_part.setdefault(int(part), []).extend(pieces)
         self.parts: dict[int, _PartMesh] = {}
-        for part in np.unique(shell_part):
-            mine = [sh for sh, k in zip(shells, shell_part, strict=True) if k == part]
-            mesh = _part_mesh(vertices, mine, spacing_m, rng)
+        for part, shells in sorted(by_part.items()):
+            mesh = _part_mesh(vertices, shells, spacing_m, rng)
             if mesh is not None:
-                self.parts[int(part)] = mesh
+                self.parts[part] = mesh
         if int(max(self.parts, default=0)) >= self.transforms.shape[0]:
             raise ValueError(
                 f"MeshCollider: mesh part {max(self.parts)} has no transform "

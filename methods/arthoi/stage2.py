@@ -13,7 +13,8 @@ frames jointly. This module holds its parts, each a function with its own test:
    among its K image-space neighbours, nudged toward the camera → the target K_j(t);
 5. the losses: :func:`kinematic_loss` (L_k), :func:`prior_loss` (L_p), :func:`foot_sliding_loss`
    (L_fs, over the intervals of :func:`contact_intervals`), :func:`smoothness_loss` (L_s),
-   :func:`collision_loss` (L_c).
+   :func:`collision_loss` (L_c, the paper's hinge; by default Stage II replaces it with the mesh term of
+   :mod:`~arthoi_bench.methods.arthoi.mesh_collision`, ``collision_mesh``).
 
 Frames: world z-up metres (canonical object = world at frame 0); pixels (u, v) with integer centres; the
 camera is static. Tensors are torch float64 unless stated.
