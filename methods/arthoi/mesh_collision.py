@@ -75,8 +75,10 @@ class _PartMesh:
     upper: np.ndarray
 
 
-def _part_mesh(vertices: np.ndarray, shells: list, spacing_m: float, rng: np.random.Generator):  # noqa: ANN202
-    """The :class:`_PartMesh` of one part's shells (None without a face of any area)."""
+def _part_mesh(
+    vertices: np.ndarray, shells: list, spacing_m: float, rng: np.random.Generator
+) -> _PartMesh | None:
+    """The :class:`_PartMesh` of one part's shells (items of ``solid_shells``), None without any area."""
     from scipy.spatial import cKDTree
 
     from arthoi_bench.metrics.penetration import prepare_surface
@@ -126,7 +128,9 @@ def _face_rings(faces: np.ndarray) -> np.ndarray:
     return ring
 
 
-def _face_samples(surface: TriangleSurface, spacing_m: float, rng: np.random.Generator) -> np.ndarray:
+def _face_samples(
+    surface: TriangleSurface, spacing_m: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
     """(S,) faces and (S, 3) points: every face's centroid plus uniform points, about one per spacing²."""
     a, ab, ac = surface.corner_a.T, surface.edge_ab.T, surface.edge_ac.T
     area = 0.5 * np.linalg.norm(np.cross(ab, ac), axis=1)
