@@ -93,6 +93,9 @@ def test_ablations_set_the_intended_flags() -> None:
     options = {"joint_prior_margin_m": "0.05", "min_part_tracks": "0"}
     custom = stage1_config(ARTHOI.resolve_config(None, options))
     assert (custom.joint_prior_margin_m, custom.min_part_tracks) == (0.05, 0)
+    # Stage II's mesh collision is on by default and reaches Stage2Config when switched off.
+    assert stage2_config(ARTHOI.resolve_config(), seed=0).collision_mesh
+    assert not stage2_config(ARTHOI.resolve_config(None, {"collision_mesh": "false"}), seed=0).collision_mesh
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 
