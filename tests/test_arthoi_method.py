@@ -113,6 +113,10 @@ def test_collision_body_with_joint_opt_is_refused_before_any_work(
     config = ARTHOI.resolve_config("joint_opt", {"collision_body": "true"})
     with pytest.raises(UserError, match="collision_body is not available with joint_opt"):
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
+    # The signed L_c and the mesh L_c both replace the paper's: asking for both is refused too.
+    config = ARTHOI.resolve_config(None, {"collision_signed": "true"})
+    with pytest.raises(UserError, match="collision_mesh=false"):
+        ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
 
 
 @pytest.mark.parametrize("option", ["region_veto", "fill_through"])

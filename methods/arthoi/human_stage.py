@@ -364,20 +364,17 @@ def run_human_stage(
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(sample, setup, cloud, part, transforms, backend)
-    collision = normals = None
-    if len(setup.collision_gaussians):  # L_c's points (and normals) per frame, posed once
+    collision = normals = surface = surface_normals = collider = None
+    if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used
+        collider = object_collider(sample, cloud, part, transforms, point_labels, config.seed)
+    elif len(setup.collision_gaussians):  # L_c's points (and normals) per frame, posed once
         collision, normals = posed_surface(sample, cloud, part, transforms, setup.collision_gaussians)
         normals = normals if config.collision_signed else None
-    surface = surface_normals = None
-    if config.collision_body:  # every Gaussian, whether or not anything moves
+    if config.collision_body and not config.collision_mesh:  # every Gaussian, whether or not anything moves
         if config.collision_signed and len(setup.collision_gaussians):
             surface, surface_normals = collision, normals  # the same points
         else:
             surface, surface_normals = posed_surface(sample, cloud, part, transforms, np.arange(len(part)))
-
-    collider = None
-    if config.collision_mesh:
-        collider = object_collider(sample, cloud, part, transforms, point_labels, config.seed)
 
     prior = sample.pose_prior
     problem = Stage2Problem(

@@ -240,8 +240,9 @@ class ArthoiConfig(StageOptions):
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
     collision_signed: bool = field(
         default=False,
-        metadata={"help": "Stage II: L_c pushes hand vertices behind any object surface back out along its "
-                  "normal (default: the paper's unsigned hinge on moving-part points; docs/arthoi.md)"},
+        metadata={"help": "Stage II: L_c pushes hand vertices behind any object Gaussian back out along its "
+                  "normal, instead of the paper's unsigned hinge on moving-part points (needs "
+                  "collision_mesh=false; docs/arthoi.md)"},
     )  # fmt: skip
     collision_body: bool = field(
         default=False,
@@ -702,6 +703,11 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
             "arthoi: option collision_body is not available with joint_opt (its L_c surfaces move with the "
             "object being optimised); use one or the other"
         )
+    if config.collision_signed and config.collision_mesh:
+        raise UserError(
+            "arthoi: option collision_signed replaces the paper's L_c, which collision_mesh (on by default) "
+            "already replaces; add -o collision_mesh=false to use it"
+        )
     start = time.perf_counter()
     timings: dict[str, float] = {}
 
@@ -760,6 +766,11 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     diagnostics["n_bound_tracks"] = binding.n_bound
 
     if config.joint_opt:
+        if config.collision_mesh and sample.pose_prior is not None:
+            ctx.log(
+                f"arthoi: sample '{sample.id}': joint_opt keeps the paper's L_c (collision_mesh is for "
+                "the decoupled Stage II: the object moves in the joint optimisation)"
+            )
         return _joint_result(
             sample, cloud, point_part, part_of_gaussian, binding, pairs, config, ctx, start, timings,
             diagnostics,
