@@ -246,8 +246,9 @@ class ArthoiConfig(StageOptions):
     )  # fmt: skip
     collision_body: bool = field(
         default=False,
-        metadata={"help": "Stage II: L_c also pushes the rest of the body out of every object part (signed; "
-                  "beyond the paper; docs/arthoi.md)"},
+        metadata={"help": "Stage II: L_c also keeps the rest of the body out of the object (with "
+                  "collision_mesh the mesh term on every vertex, else the signed form on Gaussians; beyond "
+                  "the paper; docs/arthoi.md)"},
     )  # fmt: skip
     collision_mesh: bool = field(
         default=True,

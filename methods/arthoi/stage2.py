@@ -447,9 +447,9 @@ class Stage2Config:
     )
     collision_body: bool = field(
         default=False,
-        metadata={"help": "L_c also on the rest of the body: a non-hand vertex behind any object surface "
-                  "is pushed back out along its normal (signed form, all parts; beyond the paper; not in "
-                  "joint_opt)"},
+        metadata={"help": "L_c also on the rest of the body: with collision_mesh the mesh term on every "
+                  "vertex, else a non-hand vertex behind any object Gaussian is pushed back out along its "
+                  "normal (signed form, all parts); beyond the paper; not in joint_opt"},
     )  # fmt: skip
     collision_body_reach_m: float = field(
         default=0.10, metadata={"help": "collision_body: object points within this of a vertex count, metres"}
