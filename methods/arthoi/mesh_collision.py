@@ -60,7 +60,6 @@ class _PartMesh:
             metric's rule).
         tree: k-d tree over the surface samples; sample_face: (N,) face of each sample.
         ring: (F, R) the faces sharing a vertex with each face (itself included; short rows repeat it).
-        lower, upper: (3,) bounds of the part, metres.
     """
 
     surface: TriangleSurface
@@ -71,8 +70,6 @@ class _PartMesh:
     tree: object
     sample_face: np.ndarray
     ring: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
 
 
 def _part_mesh(
@@ -107,12 +104,12 @@ def _part_mesh(
     sample_face, samples = _face_samples(surface, spacing_m, rng)
     return _PartMesh(
         surface, face_shell, lower, upper, np.asarray(closed), cKDTree(samples), sample_face,
-        _face_rings(surface.faces), surface.lower, surface.upper,
+        _face_rings(surface.faces),
     )  # fmt: skip
 
 
 def _face_rings(faces: np.ndarray) -> np.ndarray:
-    """(F, R) faces sharing a vertex with each face, itself first; short rows repeat it."""
+    """(F, R) faces sharing a vertex with each face, itself included; short rows repeat it."""
     from scipy.sparse import csr_matrix
 
     n_faces = len(faces)
@@ -123,8 +120,8 @@ def _face_rings(faces: np.ndarray) -> np.ndarray:
     shared = (incidence @ incidence.T).tocsr()
     lengths = np.diff(shared.indptr)
     ring = np.repeat(np.arange(n_faces)[:, None], lengths.max(), axis=1)
-    for face in range(n_faces):
-        ring[face, : lengths[face]] = shared.indices[shared.indptr[face] : shared.indptr[face + 1]]
+    rows = np.repeat(np.arange(n_faces), lengths)
+    ring[rows, np.arange(len(rows)) - shared.indptr[rows]] = shared.indices
     return ring
 
 
@@ -240,7 +237,8 @@ class MeshCollider:
 
     def _near(self, mesh: _PartMesh, local: np.ndarray) -> np.ndarray:
         """Indices of the (N, 3) part-frame points within ``reach_m`` of the part's box."""
-        near = (local > mesh.lower - self.reach_m) & (local < mesh.upper + self.reach_m)
+        lower, upper = mesh.surface.lower - self.reach_m, mesh.surface.upper + self.reach_m
+        near = (local > lower) & (local < upper)
         return np.flatnonzero(near.all(axis=1))
 
     def _signed(
