@@ -845,3 +845,113 @@ def test_a_part_with_too_few_tracks_keeps_its_last_pose(door_scene) -> None:  # 
     free = run_stage1(sample, cloud, is_dynamic, few, track_gaussians, pairs, Stage1Config(min_part_tracks=5))
     assert not free.timings["held"].any()
     assert _errors_deg(free.part_transforms, gt)[4:].max() < _errors_deg(held.part_transforms, gt)[4:].max()
+
+
+def test_hinge_search_finds_the_angle_the_silhouette_shows(door_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, HingePrior, relocalise_on_hinge
+
+    sample, cloud, is_dynamic, _, _, _, gt = door_scene
+    t = len(gt) - 1  # the door at 30°
+    means = torch.as_tensor(cloud.means)
+    prior = HingePrior(torch.as_tensor(HINGE_AXIS), torch.as_tensor(HINGE_PIVOT), means)
+    tensors, part = CloudTensors.from_cloud(cloud), torch.as_tensor(is_dynamic)
+    config = Stage1Config(relocalise_range_deg=30.0, relocalise_step_deg=2.0, relocalise_min_gain=0.05)
+    mask = sample.masks.object[t]
+
+    def search(solved: np.ndarray, occluder: np.ndarray | None = None, **changes: float):  # noqa: ANN202
+        return relocalise_on_hinge(
+            tensors, part, torch.as_tensor(solved), prior, mask, occluder, sample.camera,
+            dataclasses.replace(config, **changes),
+        )  # fmt: skip
+
+    lagging = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(12.0))
+    found = search(lagging)
+    assert found.taken and found.iou_best > found.iou_solved + 0.05
+    assert found.angle_deg == pytest.approx(30.0, abs=0.5)
+    assert _errors_deg(found.pose.numpy()[None], gt[t][None])[0] < 0.5
+    # At the true pose nothing better is found; a gain no search can reach keeps the solved pose.
+    assert not search(gt[t]).taken
+    kept = search(lagging, relocalise_min_gain=1.0)
+    assert not kept.taken and np.array_equal(kept.pose.numpy(), lagging)
+    # An occluder across the middle rows: its pixels say nothing, the rest still finds the angle.
+    occluder = np.zeros_like(mask)
+    occluder[HEIGHT // 2 - 4 : HEIGHT // 2 + 4] = True
+    hidden = search(lagging, occluder)
+    assert hidden.taken and hidden.angle_deg == pytest.approx(30.0, abs=1.0)
+
+
+def test_a_held_part_is_relocalised_along_its_hinge(door_scene) -> None:  # noqa: ANN001
+    """Tracks die at frame 4 (the door held where it was); with the hinge fitted to frames 0–3 the search
+    follows the silhouette to 30°. In this 64 × 48 scene a 5° step (one frame) is an IoU gain of 0.03."""
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    few = tracks.copy()
+    few[4:] = np.nan
+    config = Stage1Config(
+        min_part_tracks=6, joint_prior=True, joint_prior_min_deg=12.0, relocalise_min_gain=0.02
+    )
+    held = run_stage1(sample, cloud, is_dynamic, few, track_gaussians, pairs, config)
+    assert held.timings["held"][4:].all() and not held.timings["relocalised"].any()
+    searching = dataclasses.replace(config, hinge_relocalise=True)
+    moved = run_stage1(sample, cloud, is_dynamic, few, track_gaussians, pairs, searching)
+    assert moved.timings["held"][4:].all()
+    assert moved.timings["relocalised"][4:].all() and not moved.timings["relocalised"][:4].any()
+    assert _errors_deg(moved.part_transforms, gt)[4:].max() < 1.0
+    assert _errors_deg(held.part_transforms, gt)[-1] > 10.0
+
+
+def test_frame0_tracks_veto_a_search_the_silhouette_misleads(door_scene) -> None:  # noqa: ANN001
+    """From frame 4 the masks show the door still at 10° (as a model with holes would mislead the
+    silhouette); the exact frame-0 tracks keep the estimate, unless they are too few to veto. In this
+    64 × 48 scene 5° moves the middle of the door by under 1 px: the tracks are exact, the veto 0.3 px."""
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    masks = sample.masks.object.copy()
+    masks[4:] = masks[2]
+    misleading = SimpleNamespace(
+        video=sample.video, masks=SimpleNamespace(object=masks), camera=sample.camera
+    )
+    config = Stage1Config(
+        joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True, relocalise_track_share=2.0,
+        relocalise_min_gain=0.02, relocalise_track_px=0.3,
+    )  # fmt: skip
+    kept = run_stage1(misleading, cloud, is_dynamic, tracks, track_gaussians, pairs, config)
+    assert kept.timings["relocalise_vetoed"].any() and not kept.timings["relocalised"].any()
+    assert _errors_deg(kept.part_transforms, gt).max() < 1.0
+    unchecked = dataclasses.replace(config, relocalise_check_tracks=10_000)
+    misled = run_stage1(misleading, cloud, is_dynamic, tracks, track_gaussians, pairs, unchecked)
+    assert misled.timings["relocalised"].any() and not misled.timings["relocalise_vetoed"].any()
+    assert _errors_deg(misled.part_transforms, gt).max() > 5.0
+
+
+def test_box_axes_and_hinge_snapping_have_known_values() -> None:
+    from arthoi_bench.methods.arthoi.stage1 import box_axes, fit_hinge_prior, snap_axis
+
+    rng = np.random.default_rng(1)
+    rotation = axis_angle_to_matrix(np.array([0.3, 0.9, 0.2]) / np.linalg.norm([0.3, 0.9, 0.2]), 0.7)
+    slab = rng.uniform(-0.5, 0.5, size=(3000, 3)) * [0.6, 1.0, 0.04]  # a door: 60 × 100 × 4 cm
+    strays = rng.uniform(-0.5, 0.5, size=(40, 3)) * [1.2, 1.6, 0.5]  # 1.3 % mislabelled points around it
+    points = np.concatenate([slab, strays]) @ rotation.T + [0.1, -0.2, 2.0]
+    edges = box_axes(points)
+    np.testing.assert_allclose(edges @ edges.T, np.eye(3), atol=1e-9)
+
+    def worst_edge_deg(found: np.ndarray) -> float:
+        angles = np.degrees(np.arccos(np.clip(np.abs(found @ rotation), 0.0, 1.0)))  # (box edge, true edge)
+        return float(angles.min(axis=0).max())
+
+    assert worst_edge_deg(edges) < 2.5
+    assert worst_edge_deg(box_axes(points, rounds=0)) > 4.0  # the untrimmed box turns to the strays
+    # A hinge 6° off the door's vertical edge is turned onto it, with its pivot refitted on the true line.
+    hinge = rotation[:, 1]
+    pivot = points[:3000].mean(axis=0) + 0.3 * rotation[:, 0]  # the door's side
+    tilted = axis_angle_to_matrix(rotation[:, 0], np.radians(6.0)) @ hinge
+    assert snap_axis(tilted, edges, 10.0) @ hinge == pytest.approx(1.0, abs=1e-3)
+    assert snap_axis(tilted, edges, 3.0) is None
+    poses = torch.as_tensor(np.stack([revolute_transform(hinge, pivot, a) for a in np.radians([0, 10, 20])]))
+    config = Stage1Config(joint_prior=True, joint_prior_min_deg=15.0, hinge_snap_deg=10.0)
+    part = torch.as_tensor(points[:3000])
+    wrong_edges = axis_angle_to_matrix(rotation[:, 0], np.radians(6.0)) @ rotation  # all tilted 6° ...
+    snapped = fit_hinge_prior(poses, part, config, edge_directions=wrong_edges.T)
+    assert snapped is not None  # ... so the exact fit is snapped onto the tilted edge
+    assert abs(float(snapped.axis.numpy() @ tilted)) == pytest.approx(1.0, abs=1e-9)
+    exact = fit_hinge_prior(poses, part, config, edge_directions=edges)
+    assert exact is not None and abs(float(exact.axis.numpy() @ hinge)) == pytest.approx(1.0, abs=1e-3)
+    assert np.linalg.norm(np.cross(exact.pivot.numpy() - pivot, hinge)) < 5e-3

@@ -224,6 +224,35 @@ class ArthoiConfig(StageOptions):
     joint_prior_min_deg: float = field(
         default=15.0, metadata={"help": "Stage I: L_j starts once a part has turned this far, degrees"}
     )
+    hinge_snap_deg: float = field(
+        default=0.0,
+        metadata={
+            "help": "Stage I: a joint prior's fitted hinge axis within this many degrees of an edge of the "
+            "part's oriented bounding box is turned onto that edge's direction (0: off; beyond the paper)"
+        },
+    )
+    hinge_relocalise: bool = field(
+        default=False,
+        metadata={
+            "help": "Stage I: once a part has a joint prior, after each frame search its hinge angle "
+            "(±relocalise_range_deg) for the silhouette that best matches the observed mask, and take "
+            "that pose when its IoU is relocalise_min_gain higher (beyond the paper; docs/arthoi.md)"
+        },
+    )
+    relocalise_range_deg: float = field(
+        default=30.0, metadata={"help": "Stage I: the hinge search covers this many degrees either side"}
+    )
+    relocalise_min_gain: float = field(
+        default=0.05,
+        metadata={"help": "Stage I: silhouette IoU gain over the solved pose that the searched pose needs"},
+    )
+    relocalise_track_share: float = field(
+        default=0.5,
+        metadata={
+            "help": "Stage I: the hinge search runs where a part is held or keeps fewer than this share of "
+            "its frame-1 count of frame-0 tracks (above 1: every frame)"
+        },
+    )
     human_stage: bool = field(
         default=True, metadata={"help": "Stage II: refine the human when the sample has a pose prior"}
     )

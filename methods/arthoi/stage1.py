@@ -218,6 +218,49 @@ class Stage1Config:
             "there (0: always optimised)"
         },
     )
+    hinge_snap_deg: float = field(
+        default=0.0,
+        metadata={
+            "help": "a fitted hinge axis within this many degrees of an edge direction of the part's "
+            "oriented bounding box is turned onto it (0: off; beyond the paper)"
+        },
+    )
+    hinge_relocalise: bool = field(
+        default=False,
+        metadata={
+            "help": "once a part has a joint prior, search its hinge angle for the pose whose silhouette "
+            "best matches the observed mask after each frame, and take it when it matches clearly better "
+            "(beyond the paper)"
+        },
+    )
+    relocalise_range_deg: float = field(
+        default=30.0, metadata={"help": "the hinge search covers this many degrees either side, degrees"}
+    )
+    relocalise_step_deg: float = field(
+        default=2.0, metadata={"help": "coarse step of the hinge search (then a quarter of it), degrees"}
+    )
+    relocalise_min_gain: float = field(
+        default=0.05,
+        metadata={"help": "silhouette IoU gain over the solved pose needed to take the searched pose"},
+    )
+    relocalise_check_tracks: int = field(
+        default=6,
+        metadata={"help": "with at least this many live frame-0 tracks on the part, they can veto a search"},
+    )
+    relocalise_track_px: float = field(
+        default=3.0,
+        metadata={
+            "help": "a searched pose is not taken when it puts the part's live frame-0 tracks further than "
+            "this from their Gaussians (median), pixels"
+        },
+    )
+    relocalise_track_share: float = field(
+        default=0.5,
+        metadata={
+            "help": "the hinge search runs where the part is held or keeps fewer than this share of the "
+            "frame-0 tracks it had at frame 1 (above 1: on every frame)"
+        },
+    )
     use_La: bool = field(default=True, metadata={"help": "use the binding-pair loss L_a"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Ltr: bool = field(default=True, metadata={"help": "use the tracking loss L_tr"})
@@ -268,7 +311,10 @@ class Stage1Result:
             ``colour_gain`` (T, 3) fitted gains (ones when off); :func:`run_stage1_logged` adds the
             counters ``tracks_refreshed`` (re-seedings of the part's L_tr tracks), ``tracks_added`` and
             ``tracks_culled``; ``joint_prior_from``: the first frame the joint prior applied to (−1:
-            never); ``held`` (T,) bool: frames where the part kept its last pose (``min_part_tracks``).
+            never); ``held`` (T,) bool: frames where the part kept its last pose (``min_part_tracks``);
+            ``relocalised`` (T,) bool: frames whose pose the hinge search replaced and ``search_iou``
+            (T, 2) the silhouette IoU of the solved pose and of the search's best (NaN: no search;
+            ``hinge_relocalise``).
     """
 
     part_transforms: np.ndarray
@@ -411,8 +457,60 @@ def hinge_residual(pose: Tensor, prior: HingePrior, margin_m: float = 0.0) -> Te
     return (torch.clamp(distance - margin_m, min=0.0) ** 2).mean()
 
 
+def box_axes(points: np.ndarray, trim_percent: float = 2.0, rounds: int = 2) -> np.ndarray:
+    """(3, 3) unit edge directions (rows) of a trimmed minimum-volume oriented bounding box of points.
+
+    The minimum-volume box turns to take in a few stray points (a part's segmentation always has some):
+    on five synth-hoi parts its edges lay 0–4.9° off the true hinge, PCA's axes 0.4–14.5°. So each round
+    drops the points outside the ``trim_percent`` … ``100 − trim_percent`` percentiles along the box's
+    axes and fits the box again (two rounds: 0–3.0° on the same parts).
+
+    Args:
+        points: (N, 3) canonical points of the part, metres.
+        trim_percent: percentile trimmed at either end of each axis per round.
+        rounds: trimming rounds.
+    """
+    import trimesh
+
+    points = np.asarray(points, dtype=np.float64)
+
+    def fit(subset: np.ndarray) -> np.ndarray:
+        try:
+            to_box, _ = trimesh.bounds.oriented_bounds(subset)
+        except Exception:  # noqa: BLE001 - a degenerate hull (collinear or coplanar points): PCA's axes
+            return np.linalg.svd(subset - subset.mean(axis=0), full_matrices=False)[2]
+        return np.asarray(to_box[:3, :3], dtype=np.float64)  # rows: the box's axes in world
+
+    if len(points) < 8:
+        return np.eye(3)
+    axes = fit(points)
+    for _ in range(rounds):
+        local = points @ axes.T
+        low = np.percentile(local, trim_percent, axis=0)
+        high = np.percentile(local, 100 - trim_percent, axis=0)
+        inside = points[((local >= low) & (local <= high)).all(axis=1)]
+        if len(inside) < 8:
+            break
+        points = inside
+        axes = fit(points)
+    return axes
+
+
+def snap_axis(axis: np.ndarray, directions: np.ndarray, max_deg: float) -> np.ndarray | None:
+    """The row of ``directions`` (signed like ``axis``) within ``max_deg`` degrees of ``axis``, or None."""
+    cosines = directions @ axis
+    best = int(np.argmax(np.abs(cosines)))
+    if np.degrees(np.arccos(np.clip(abs(cosines[best]), 0.0, 1.0))) > max_deg:
+        return None
+    return directions[best] * np.sign(cosines[best])
+
+
 def fit_hinge_prior(
-    poses: Tensor, part_points: Tensor, config: Stage1Config, max_points: int = 256
+    poses: Tensor,
+    part_points: Tensor,
+    config: Stage1Config,
+    max_points: int = 256,
+    edge_directions: np.ndarray | None = None,
 ) -> HingePrior | None:
     """The joint prior of a part from its poses at frames 0 … t, or None before it applies.
 
@@ -421,27 +519,152 @@ def fit_hinge_prior(
     revolute parts: a prismatic prior was tried and locked a door whose estimate lagged in rotation
     while it translated (docs/arthoi.md).
 
+    With ``hinge_snap_deg`` > 0 and ``edge_directions`` (the part's box edges, :func:`box_axes`), a fitted
+    axis that close to an edge direction is turned onto it and the pivot refitted for that direction:
+    doors, lids and flaps turn about one of their edges, and a hinge fitted to the first few poses
+    (each a little off where the tracks were poor) is tilted by their errors.
+
     Args:
         poses: (t + 1, 4, 4) float64 canonical → world transforms so far (frame 0 the identity).
         part_points: (N, 3) canonical centres of the part's Gaussians, metres.
-        config: ``joint_prior_min_deg``.
+        config: ``joint_prior_min_deg``, ``hinge_snap_deg``.
         max_points: at most this many of ``part_points`` (every k-th) measure ``L_j``.
+        edge_directions: (3, 3) unit rows, or None (no snapping).
     """
-    from arthoi_bench.methods.common.joint_fit import fit_joint
+    from arthoi_bench.methods.common.joint_fit import fit_joint, revolute_pivot
 
     if len(part_points) == 0:
         return None
     points = part_points.to(torch.float64)
     min_rad = math.radians(config.joint_prior_min_deg)
     centroid = points.mean(dim=0).numpy()
-    joint = fit_joint(poses.detach().numpy(), min_rotation_rad=min_rad, reference_point=centroid)
+    motions = poses.detach().numpy()
+    joint = fit_joint(motions, min_rotation_rad=min_rad, reference_point=centroid)
     if joint.joint_type != "revolute":  # not yet turned min_rad (or not turning at all)
         return None
+    axis, pivot = joint.axis, joint.pivot
+    if config.hinge_snap_deg > 0 and edge_directions is not None:
+        snapped = snap_axis(axis, edge_directions, config.hinge_snap_deg)
+        if snapped is not None:
+            axis = snapped
+            pivot = revolute_pivot(motions[:, :3, :3], motions[:, :3, 3], axis, centroid)
     stride = max(1, math.ceil(len(points) / max_points))
     return HingePrior(
-        torch.as_tensor(joint.axis, dtype=torch.float64), torch.as_tensor(joint.pivot, dtype=torch.float64),
+        torch.as_tensor(axis, dtype=torch.float64), torch.as_tensor(pivot, dtype=torch.float64),
         points[::stride].clone(),
     )
+
+
+def hinge_pose(prior: HingePrior, angle: float) -> Tensor:
+    """(4, 4) float64 rotation by ``angle`` radians about the prior's hinge line (canonical → world)."""
+    axis = prior.axis.to(torch.float64)
+    pivot = prior.pivot.to(torch.float64)
+    rotation = pose_from_increment(axis * angle, torch.zeros(3, dtype=torch.float64))
+    return _translation(pivot) @ rotation @ _translation(-pivot)
+
+
+@dataclass(frozen=True)
+class Relocalisation:
+    """Outcome of :func:`relocalise_on_hinge` for one part and frame.
+
+    Attributes:
+        pose: (4, 4) float64 the pose to keep: the searched hinge pose when taken, else the solved one.
+        taken: whether the searched pose replaced the solved one.
+        iou_solved: silhouette IoU of the solved pose over the search box's seen pixels.
+        iou_best: the best IoU of the search.
+        angle_deg: the best hinge angle (the twist of the pose about the hinge axis), degrees.
+    """
+
+    pose: Tensor
+    taken: bool
+    iou_solved: float
+    iou_best: float
+    angle_deg: float
+
+
+def relocalise_on_hinge(
+    cloud: CloudTensors,
+    is_part: Tensor,
+    solved: Tensor,
+    prior: HingePrior,
+    target_mask: np.ndarray,
+    occluder_mask: np.ndarray | None,
+    camera: Camera,
+    config: Stage1Config,
+) -> Relocalisation:
+    """Search a part's hinge angle for the silhouette that best matches the observed object mask.
+
+    Beyond the paper. L_tr outweighs the image terms, and its tracks are chained and re-seeded through
+    the estimated poses, so once they go wrong nothing pulls the part back: a door that turns edge-on
+    loses every track and is held there (no Gaussian faces the camera to bind new ones to), and the
+    photometric term is no help where surfaces hidden at frame 0 come into view with colours that were
+    never fitted. The silhouette is absolute evidence and, along a fitted hinge, one-dimensional. Hinge
+    angles ``θ_s + k·step`` within ``±relocalise_range_deg`` of the solved pose's twist ``θ_s`` (then a
+    quarter step around the best) are rendered (alpha only, no gradient); each scores the IoU of its
+    thresholded alpha (α > ½) with the observed mask over the pixels not under an occluder, in one box
+    covering the part at every candidate (outside it nothing depends on the part's pose). The best
+    replaces the solved pose when its IoU is at least ``relocalise_min_gain`` higher.
+
+    Args:
+        cloud: canonical Gaussians with the other moving parts where they are at this frame.
+        is_part: (N,) bool Gaussians of the part.
+        solved: (4, 4) float64 the part's solved pose at this frame (canonical → world).
+        prior: the part's fitted hinge.
+        target_mask: (H, W) bool observed object mask.
+        occluder_mask: (H, W) bool pixels covered by an occluder (the human), or None.
+        camera: the fixed camera.
+        config: ``relocalise_range_deg``, ``relocalise_step_deg``, ``relocalise_min_gain``,
+            ``crop_margin_px``, ``backend``.
+    """
+    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+
+    axis = prior.axis.to(torch.float64)
+    solved = solved.to(torch.float64)
+    theta = float(twist_angle(solved[:3, :3], axis))
+    step = math.radians(config.relocalise_step_deg)
+    n_steps = max(1, int(round(config.relocalise_range_deg / config.relocalise_step_deg)))
+    coarse = theta + step * np.arange(-n_steps, n_steps + 1)
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    part = is_part.to(torch.bool)
+    part_means = cloud.means.to(torch.float64)[part]
+    if len(part_means) == 0:
+        return Relocalisation(solved, False, float("nan"), float("nan"), math.degrees(theta))
+    # One box for every candidate: the part's projected centres at the extremes and at the solved pose.
+    extremes = [solved] + [hinge_pose(prior, float(a)) for a in np.linspace(coarse[0], coarse[-1], 9)]
+    uv = torch.cat([_project(part_means @ T[:3, :3].T + T[:3, 3], world2cam, k_full) for T in extremes])
+    width, height = int(camera.width), int(camera.height)
+    empty = np.zeros((height, width), dtype=bool)
+    x0, y0, x1, y1 = _crop_box(empty, uv.numpy(), config.crop_margin_px, width, height)
+    K = k_full.clone()
+    K[0, 2] -= x0
+    K[1, 2] -= y0
+    observed = np.asarray(target_mask, dtype=bool)[y0:y1, x0:x1]
+    seen = np.ones_like(observed) if occluder_mask is None else ~np.asarray(occluder_mask, bool)[y0:y1, x0:x1]
+    dtype = cloud.means.dtype
+
+    def iou(pose: Tensor) -> float:
+        with torch.no_grad():
+            means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), part)
+            out = rasterize(
+                means, quats, cloud.scales, cloud.opacities, cloud.colors, world2cam.to(dtype), K.to(dtype),
+                x1 - x0, y1 - y0, backend=config.backend,
+            )  # type: ignore[arg-type]  # fmt: skip
+        silhouette = out.alpha.numpy() > 0.5
+        union = int(((silhouette | observed) & seen).sum())
+        return int((silhouette & observed & seen).sum()) / union if union else 0.0
+
+    scores = [iou(hinge_pose(prior, float(a))) for a in coarse]
+    best_angle, best_score = float(coarse[int(np.argmax(scores))]), max(scores)
+    fine = best_angle + (step / 4) * np.array([-3, -2, -1, 1, 2, 3])
+    for angle in fine:
+        score = iou(hinge_pose(prior, float(angle)))
+        if score > best_score:
+            best_angle, best_score = float(angle), score
+    iou_solved = iou(solved)
+    taken = best_score >= iou_solved + config.relocalise_min_gain
+    pose = hinge_pose(prior, best_angle) if taken else solved
+    return Relocalisation(pose, taken, iou_solved, best_score, math.degrees(best_angle))
 
 
 # ------------------------------------------------------------------------------------------ cameras
@@ -571,6 +794,23 @@ class FrameTerms:
     pixel_area: float
     tracks: tuple[Tensor, Tensor, Tensor] | None
     pairs: tuple[Tensor, Tensor, Tensor, Tensor] | None
+
+
+def _track_offsets(
+    pose: Tensor, canonical_means: Tensor, bound: tuple[np.ndarray, np.ndarray, np.ndarray], camera: Camera
+) -> np.ndarray:
+    """(M,) pixel distances of tracks from the weighted projection of their Gaussians under ``pose``.
+
+    ``bound``: Gaussian indices (M, J), normalised weights (M, J) and target pixels (M, 2) of the tracks.
+    """
+    idx, weights, targets = bound
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    pose = pose.to(torch.float64)
+    canon = canonical_means.to(torch.float64)[torch.as_tensor(idx.reshape(-1))]
+    uv = _project(canon @ pose[:3, :3].T + pose[:3, 3], world2cam, k_full).numpy().reshape(*idx.shape, 2)
+    predicted = (weights[..., None] * uv).sum(axis=1)
+    return np.linalg.norm(predicted - targets, axis=1)
 
 
 def _tracks_on(
@@ -1030,11 +1270,27 @@ def run_stage1_parts(
     joint_prior = config.joint_prior and bool((part == 0).any())
     hinges: list[HingePrior | None] = [None] * n_parts
     joint_prior_from = np.full(n_parts, -1, dtype=np.int64)
+    edges: list[np.ndarray | None] = [None] * n_parts
+    # Frame-0 tracks are bound at the true pose; re-seeded ones (appended after them) at an estimate.
+    n_frame0_tracks = 0 if tracks is None else int(np.asarray(tracks).shape[1])
+    frame0_at_1 = np.zeros(n_parts, dtype=np.int64)
+    if joint_prior and config.hinge_snap_deg > 0:
+        edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
     held = np.zeros((n_parts, n_frames), dtype=bool)
+    relocalised = np.zeros((n_parts, n_frames), dtype=bool)
+    search_iou = np.full((n_parts, n_frames, 2), np.nan)  # (solved, best) IoU of each hinge search
+    vetoed = np.zeros((n_parts, n_frames), dtype=bool)
+    # After a relocalisation the last step is a correction, not a velocity: the next warm start and L_s
+    # look back one pose only (as at t = 1).
+    velocity_known = [True] * n_parts
+
+    def previous(k: int) -> Tensor | None:
+        return poses[k][-2] if len(poses[k]) >= 2 and velocity_known[k] else None
+
     begin = time.perf_counter()
     for t in range(1, n_frames):
         tic = time.perf_counter()
-        current = [warm_start(p[-1], p[-2] if len(p) >= 2 else None) for p in poses]
+        current = [warm_start(poses[k][-1], previous(k)) for k in range(n_parts)]
         frame_tracks = None if tracks is None else tracks[t]
         frame_gaussians = track_gaussians
         if anchor is not None and tracks is not None and track_gaussians is not None:
@@ -1048,34 +1304,62 @@ def run_stage1_parts(
                 if j != k:
                     means, quats = transform_gaussians(means, quats, current[j].to(means.dtype), masks[j])
             view = CloudTensors(means, quats, tensors.scales, tensors.opacities, tensors.colors)
+            start = time.perf_counter()
             if config.min_part_tracks > 0 and config.use_Ltr and frame_tracks is not None:
                 usable = 0
                 if frame_gaussians is not None:
                     on_part = _tracks_on(frame_tracks, frame_gaussians, track_weights, masks[k].numpy())[3]
                     usable = int(on_part.sum())
-                if usable < config.min_part_tracks:  # too few to pin a 6-DoF pose: hold it
-                    current[k] = poses[k][-1].clone()
-                    held[k, t] = True
-                    if gains[k] is not None:
-                        gain_history[k, t] = gains[k].numpy()
-                    continue
-            start = time.perf_counter()
-            pose, history = optimise_frame(
-                t, view, masks[k], sample.video[t], sample.masks.object[t],
-                frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1],
-                poses[k][-2] if len(poses[k]) >= 2 else None, sample.camera, config, track_weights, gains[k],
-                None if occluders is None else occluders[t], hinges[k],
-            )  # fmt: skip
-            current[k] = pose
-            curves[k, t, : len(history)] = history
-            iterations[k, t] = len(history)
+                held[k, t] = usable < config.min_part_tracks  # too few to pin a 6-DoF pose: hold it
+            if held[k, t]:
+                current[k] = poses[k][-1].clone()
+            else:
+                pose, history = optimise_frame(
+                    t, view, masks[k], sample.video[t], sample.masks.object[t],
+                    frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1], previous(k), sample.camera,
+                    config, track_weights, gains[k], None if occluders is None else occluders[t], hinges[k],
+                )  # fmt: skip
+                current[k] = pose
+                curves[k, t, : len(history)] = history
+                iterations[k, t] = len(history)
+            velocity_known[k] = True
+            frame0_share, frame0_tracks = 0.0, None
+            if tracks is not None and track_gaussians is not None and n_frame0_tracks:
+                idx, weights, total, keep = _tracks_on(
+                    tracks[t][:n_frame0_tracks], np.asarray(track_gaussians)[:n_frame0_tracks],
+                    None if track_weights is None else track_weights[:n_frame0_tracks], masks[k].numpy(),
+                )  # fmt: skip
+                if t == 1:
+                    frame0_at_1[k] = int(keep.sum())
+                frame0_share = int(keep.sum()) / max(int(frame0_at_1[k]), 1)
+                targets = tracks[t][:n_frame0_tracks][keep]
+                frame0_tracks = (idx[keep], weights[keep] / total[keep, None], targets)
+            searching = held[k, t] or frame0_share < config.relocalise_track_share
+            if config.hinge_relocalise and hinges[k] is not None and searching:
+                found = relocalise_on_hinge(
+                    view, masks[k], current[k], hinges[k], sample.masks.object[t],
+                    None if occluders is None else occluders[t], sample.camera, config,
+                )  # fmt: skip
+                search_iou[k, t] = found.iou_solved, found.iou_best
+                n_check = 0 if frame0_tracks is None else len(frame0_tracks[0])
+                if found.taken and n_check >= config.relocalise_check_tracks:
+                    # The frame-0 tracks were bound at the true pose: a searched pose that puts them
+                    # further off than the culling's distance is the silhouette misleading, not them.
+                    offset = _track_offsets(found.pose, tensors.means, frame0_tracks, sample.camera)
+                    vetoed[k, t] = float(np.median(offset)) > config.relocalise_track_px
+                if found.taken and not vetoed[k, t]:
+                    current[k] = found.pose
+                    relocalised[k, t] = True
+                    velocity_known[k] = False
             per_frame[k, t] = time.perf_counter() - start
             if gains[k] is not None:
                 gain_history[k, t] = gains[k].numpy()
         for k in range(n_parts):
             poses[k].append(current[k])
             if joint_prior:
-                hinges[k] = fit_hinge_prior(torch.stack(poses[k]), tensors.means[masks[k]], config)
+                hinges[k] = fit_hinge_prior(
+                    torch.stack(poses[k]), tensors.means[masks[k]], config, edge_directions=edges[k]
+                )
                 if hinges[k] is not None and joint_prior_from[k] < 0:
                     joint_prior_from[k] = t + 1
         if refresh is not None:
@@ -1090,7 +1374,8 @@ def run_stage1_parts(
             torch.stack(poses[k]).numpy(), curves[k],
             {"total_s": total, "per_frame_s": per_frame[k], "iterations": iterations[k],
              "colour_gain": gain_history[k], "joint_prior_from": int(joint_prior_from[k]),
-             "held": held[k]},
+             "held": held[k], "relocalised": relocalised[k], "search_iou": search_iou[k],
+             "relocalise_vetoed": vetoed[k]},
         )  # fmt: skip
         for k in range(n_parts)
     ]

@@ -25,7 +25,7 @@ import numpy as np
 from arthoi_bench.api.result import JointEstimate
 from arthoi_bench.geometry.rotations import apply_transform, invert_transform, matrix_to_axis_angle
 
-__all__ = ["fit_joint"]
+__all__ = ["fit_joint", "revolute_pivot"]
 
 
 def fit_joint(
@@ -88,6 +88,28 @@ def _fit_revolute(
     if (angles * keep).sum() > 0:
         axis = _normalise((angles * keep) @ aligned)
 
+    pivot = revolute_pivot(rotations, translations, axis, reference)
+    # Twist about the axis: for the quaternion (cos θ/2, sin θ/2 · a_t) it is 2 atan2(sin θ/2 a_t·a, cos θ/2),
+    # exact for rotations about a and insensitive to the (noisy) swing part.
+    states = 2.0 * np.arctan2(np.sin(angles / 2.0) * (axes @ axis), np.cos(angles / 2.0))
+    axis, states = _positive_largest(axis, states)
+    return JointEstimate("revolute", axis, pivot, states)
+
+
+def revolute_pivot(
+    rotations: np.ndarray, translations: np.ndarray, axis: np.ndarray, reference: np.ndarray
+) -> np.ndarray:
+    """The point of a hinge with direction ``axis`` that best explains the motions, closest to ``reference``.
+
+    Args:
+        rotations: (T, 3, 3) rotations of the motions (world at frame 0).
+        translations: (T, 3) their translations, metres.
+        axis: (3,) unit hinge direction.
+        reference: (3,) world point, metres.
+
+    Returns:
+        (3,) pivot, metres: the least-squares solution of ``(I − R_t) p = t_t`` nearest ``reference``.
+    """
     # (I − R_t) p = t_t has the whole axis line as solutions; the extra row aᵀ p = aᵀ ref picks the
     # point closest to the reference. It is weighted like the largest rows so noise cannot tilt it.
     lhs = (np.eye(3)[None] - rotations).reshape(-1, 3)
@@ -96,13 +118,7 @@ def _fit_revolute(
     lhs = np.vstack([lhs, weight * axis[None, :]])
     rhs = np.concatenate([rhs, [weight * axis @ reference]])
     pivot = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-    pivot = pivot + axis * (axis @ (reference - pivot))  # exactly the closest point of the line
-
-    # Twist about the axis: for the quaternion (cos θ/2, sin θ/2 · a_t) it is 2 atan2(sin θ/2 a_t·a, cos θ/2),
-    # exact for rotations about a and insensitive to the (noisy) swing part.
-    states = 2.0 * np.arctan2(np.sin(angles / 2.0) * (axes @ axis), np.cos(angles / 2.0))
-    axis, states = _positive_largest(axis, states)
-    return JointEstimate("revolute", axis, pivot, states)
+    return pivot + axis * (axis @ (reference - pivot))  # exactly the closest point of the line
 
 
 def _fit_prismatic(displacements: np.ndarray, reference: np.ndarray) -> JointEstimate:
