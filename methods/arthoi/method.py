@@ -222,28 +222,30 @@ class ArthoiConfig(StageOptions):
         },
     )
     joint_prior_min_deg: float = field(
-        default=15.0, metadata={"help": "Stage I: L_j starts once a part has turned this far, degrees"}
+        default=8.0, metadata={"help": "Stage I: L_j starts once a part has turned this far, degrees"}
     )
     hinge_snap_deg: float = field(
-        default=0.0,
+        default=20.0,
         metadata={
             "help": "Stage I: a joint prior's fitted hinge axis within this many degrees of an edge of the "
             "part's oriented bounding box is turned onto that edge's direction (0: off; beyond the paper)"
         },
     )
     hinge_relocalise: bool = field(
-        default=False,
+        default=True,
         metadata={
-            "help": "Stage I: once a part has a joint prior, after each frame search its hinge angle "
-            "(±relocalise_range_deg) for the silhouette that best matches the observed mask, and take "
-            "that pose when its IoU is relocalise_min_gain higher (beyond the paper; docs/arthoi.md)"
+            "help": "Stage I: once a part has a joint prior, on frames where it is held or keeps under "
+            "relocalise_track_share of its frame-0 tracks, search its hinge angle (±relocalise_range_deg) "
+            "for the silhouette that best matches the observed mask and take that pose when its IoU is "
+            "relocalise_min_gain higher and the part's live frame-0 tracks agree (median within 3 px) "
+            "(beyond the paper; docs/arthoi.md)"
         },
     )
     relocalise_range_deg: float = field(
         default=30.0, metadata={"help": "Stage I: the hinge search covers this many degrees either side"}
     )
     relocalise_min_gain: float = field(
-        default=0.05,
+        default=0.02,
         metadata={"help": "Stage I: silhouette IoU gain over the solved pose that the searched pose needs"},
     )
     relocalise_track_share: float = field(

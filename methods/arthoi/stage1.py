@@ -72,6 +72,18 @@ Beyond the paper (tested on a scene with a known answer):
   about that hinge by the pose's own twist angle puts it (:func:`hinge_residual`). A door is one degree of
   freedom; per-frame 6-DoF poses let it tilt off its hinge where the image says little. Only for objects
   with a static base.
+- **Hinge snapping** (``hinge_snap_deg``; off here, 20° in the ``arthoi`` method): a fitted hinge axis
+  within that angle of an edge direction of the part's oriented bounding box (:func:`box_axes`, trimmed
+  of stray points) is turned onto it and its pivot refitted (:func:`fit_hinge_prior`): doors and lids
+  turn about an edge, and a hinge fitted to the first degrees of noisy poses is tilted by their errors.
+- **Hinge relocalisation** (``hinge_relocalise``; off here, on in the ``arthoi`` method): once a part has
+  a joint prior, on frames where it is held or keeps under ``relocalise_track_share`` of its frame-0
+  tracks, its hinge angle is searched for the silhouette that best matches the observed mask
+  (:func:`relocalise_on_hinge`); the searched pose replaces the solved one when its IoU is
+  ``relocalise_min_gain`` higher, unless the part's live frame-0 tracks (bound at the true pose) lie a
+  median of over ``relocalise_track_px`` from it. The next frame then extrapolates no velocity. Tracks
+  re-seeded at a wrong pose agree with it, and a door held edge-on (no Gaussian facing the camera to
+  bind new tracks to) never moves again: the silhouette is the evidence that has no history.
 - **Hold** (``min_part_tracks``; 0 here, 6 in the methods): a part with fewer usable L_tr targets at a frame
   keeps its last pose there; with no tracks the constant-velocity warm starts compound and the part spins.
 - **Colour gain** (``colour_gain``, on by default): the dynamic Gaussians' colours are multiplied by a
@@ -240,7 +252,7 @@ class Stage1Config:
         default=2.0, metadata={"help": "coarse step of the hinge search (then a quarter of it), degrees"}
     )
     relocalise_min_gain: float = field(
-        default=0.05,
+        default=0.02,
         metadata={"help": "silhouette IoU gain over the solved pose needed to take the searched pose"},
     )
     relocalise_check_tracks: int = field(
