@@ -920,6 +920,12 @@ def test_frame0_tracks_veto_a_search_the_silhouette_misleads(door_scene) -> None
     misled = run_stage1(misleading, cloud, is_dynamic, tracks, track_gaussians, pairs, unchecked)
     assert misled.timings["relocalised"].any() and not misled.timings["relocalise_vetoed"].any()
     assert _errors_deg(misled.part_transforms, gt).max() > 5.0
+    # With every frame-0 track alive (and the part not held) the default share searches no frame.
+    untouched = run_stage1(
+        misleading, cloud, is_dynamic, tracks, track_gaussians, pairs,
+        dataclasses.replace(unchecked, relocalise_track_share=0.5),
+    )  # fmt: skip
+    assert np.isnan(untouched.timings["search_iou"]).all() and not untouched.timings["relocalised"].any()
 
 
 def test_box_axes_and_hinge_snapping_have_known_values() -> None:
