@@ -1285,6 +1285,7 @@ def run_stage1_parts(
     edges: list[np.ndarray | None] = [None] * n_parts
     # Frame-0 tracks are bound at the true pose; re-seeded ones (appended after them) at an estimate.
     n_frame0_tracks = 0 if tracks is None else int(np.asarray(tracks).shape[1])
+    watch_frame0 = config.hinge_relocalise and track_gaussians is not None and n_frame0_tracks > 0
     frame0_at_1 = np.zeros(n_parts, dtype=np.int64)
     if joint_prior and config.hinge_snap_deg > 0:
         edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
@@ -1335,8 +1336,8 @@ def run_stage1_parts(
                 curves[k, t, : len(history)] = history
                 iterations[k, t] = len(history)
             velocity_known[k] = True
-            frame0_share, frame0_tracks = 0.0, None
-            if tracks is not None and track_gaussians is not None and n_frame0_tracks:
+            frame0_share, frame0_tracks = 0.0, None  # only the hinge search reads them
+            if watch_frame0:
                 idx, weights, total, keep = _tracks_on(
                     tracks[t][:n_frame0_tracks], np.asarray(track_gaussians)[:n_frame0_tracks],
                     None if track_weights is None else track_weights[:n_frame0_tracks], masks[k].numpy(),
