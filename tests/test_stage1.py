@@ -928,6 +928,73 @@ def test_frame0_tracks_veto_a_search_the_silhouette_misleads(door_scene) -> None
     assert np.isnan(untouched.timings["search_iou"]).all() and not untouched.timings["relocalised"].any()
 
 
+def test_part_pixel_score_leaves_out_what_the_rest_of_the_object_covers(door_scene) -> None:  # noqa: ANN001
+    """``relocalise_part_pixels``: the static slab's pixels score the same under every door pose, so
+    leaving them out lowers a lagging pose's IoU (the true pose still scores 1) and the search still
+    finds the angle."""
+    from arthoi_bench.methods.arthoi.stage1 import (
+        CloudTensors,
+        HingePrior,
+        relocalise_on_hinge,
+        silhouette_scorer,
+    )
+
+    sample, cloud, is_dynamic, _, _, _, gt = door_scene
+    t = len(gt) - 1  # the door at 30°
+    tensors, part = CloudTensors.from_cloud(cloud), torch.as_tensor(is_dynamic)
+    lagging = torch.as_tensor(revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(12.0)))
+    truth = torch.as_tensor(gt[t])
+    mask = sample.masks.object[t]
+    scores = {}
+    for part_pixels in (False, True):
+        config = Stage1Config(relocalise_part_pixels=part_pixels)
+        iou = silhouette_scorer(tensors, part, [lagging, truth], mask, None, sample.camera, config)
+        scores[part_pixels] = (iou(lagging), iou(truth))
+    assert scores[False][1] == pytest.approx(1.0) and scores[True][1] == pytest.approx(1.0)
+    assert scores[True][0] < scores[False][0] - 0.05
+    means = torch.as_tensor(cloud.means)
+    prior = HingePrior(torch.as_tensor(HINGE_AXIS), torch.as_tensor(HINGE_PIVOT), means)
+    config = Stage1Config(relocalise_part_pixels=True, relocalise_min_gain=0.05)
+    found = relocalise_on_hinge(tensors, part, lagging, prior, mask, None, sample.camera, config)
+    assert found.taken and found.angle_deg == pytest.approx(30.0, abs=0.5)
+
+
+def test_translation_only_keeps_the_rotation_and_hinge_projection_puts_poses_on_the_hinge(
+    door_scene,  # noqa: ANN001
+) -> None:
+    """``translation_only``: every pose keeps the identity rotation. ``hinge_project_deg``: from the
+    threshold on, each pose is a rotation about the fitted hinge line (a screw of zero pitch, its
+    translation a rotation's about a point on the axis), as no free 6-DoF solve gives exactly."""
+    from arthoi_bench.methods.arthoi.stage1 import fit_hinge_prior, hinge_residual
+
+    sample, cloud, is_dynamic, tracks, track_gaussians, pairs, gt = door_scene
+    slid = run_stage1(
+        sample, cloud, is_dynamic, tracks, track_gaussians, pairs, Stage1Config(translation_only=True)
+    )
+    identity = np.broadcast_to(np.eye(3), (len(gt), 3, 3))
+    np.testing.assert_array_equal(slid.part_transforms[:, :3, :3], identity)
+    assert np.abs(slid.part_transforms[1:, :3, 3]).max() > 1e-4  # the translation did move
+
+    config = Stage1Config(joint_prior=True, joint_prior_min_deg=8.0)
+    free = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, pairs, config)
+    projected_config = dataclasses.replace(config, hinge_project_deg=8.0)
+    projected = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, pairs, projected_config)
+    on_hinge = projected.timings["hinge_projected"]
+    assert on_hinge.any() and not free.timings["hinge_projected"].any()
+    assert _errors_deg(projected.part_transforms, gt).max() < 1.0
+
+    def off_hinge(poses: np.ndarray, t: int) -> float:
+        """Mean distance (m) of the door's points from the rotation about the hinge fitted to frames < t."""
+        prior = fit_hinge_prior(
+            torch.as_tensor(poses[:t]), torch.as_tensor(cloud.means[is_dynamic]), config
+        )
+        return float(hinge_residual(torch.as_tensor(poses[t]), prior)) ** 0.5
+
+    frames = np.flatnonzero(on_hinge)
+    assert max(off_hinge(projected.part_transforms, t) for t in frames) < 1e-9
+    assert max(off_hinge(free.part_transforms, t) for t in frames) > 1e-6
+
+
 def test_box_axes_and_hinge_snapping_have_known_values() -> None:
     from arthoi_bench.methods.arthoi.stage1 import box_axes, fit_hinge_prior, snap_axis
 

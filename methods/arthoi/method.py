@@ -248,6 +248,27 @@ class ArthoiConfig(StageOptions):
         default=0.02,
         metadata={"help": "Stage I: silhouette IoU gain over the solved pose that the searched pose needs"},
     )
+    translation_only: bool = field(
+        default=False,
+        metadata={
+            "help": "Stage I: optimise every part's translation only, its rotation frozen (a slide; measured "
+            "and left off, docs/arthoi.md)"
+        },
+    )
+    hinge_project_deg: float = field(
+        default=0.0,
+        metadata={
+            "help": "Stage I: once a part with a joint prior has turned this far, its solved poses are put "
+            "onto the hinge, keeping their twist angle (0: off; measured and left off, docs/arthoi.md)"
+        },
+    )
+    relocalise_part_pixels: bool = field(
+        default=False,
+        metadata={
+            "help": "Stage I: the hinge search scores its IoU only over pixels the rest of the object does "
+            "not cover (measured and left off, docs/arthoi.md)"
+        },
+    )
     relocalise_track_share: float = field(
         default=0.5,
         metadata={

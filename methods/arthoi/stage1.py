@@ -84,6 +84,10 @@ Beyond the paper (tested on a scene with a known answer):
   median of over ``relocalise_track_px`` from it. The next frame then extrapolates no velocity. Tracks
   re-seeded at a wrong pose agree with it, and a door held edge-on (no Gaussian facing the camera to
   bind new tracks to) never moves again: the silhouette is the evidence that has no history.
+- **Measured and left off** (docs/arthoi.md, synth-hoi): ``relocalise_part_pixels`` (the hinge search
+  scores only pixels the rest of the object does not cover), ``hinge_project_deg`` (solved poses replaced
+  by the rotation about the fitted hinge by their twist) and ``translation_only`` (the rotation frozen at
+  the warm start's: a drawer's hypothesis). Each made some samples better and others worse.
 - **Hold** (``min_part_tracks``; 0 here, 6 in the methods): a part with fewer usable L_tr targets at a frame
   keeps its last pose there; with no tracks the constant-velocity warm starts compound and the part spins.
 - **Colour gain** (``colour_gain``, on by default): the dynamic Gaussians' colours are multiplied by a
@@ -266,6 +270,24 @@ class Stage1Config:
             "this from their Gaussians (median), pixels"
         },
     )
+    translation_only: bool = field(
+        default=False,
+        metadata={"help": "optimise the translation only: the rotation stays the warm start's (a slide)"},
+    )
+    hinge_project_deg: float = field(
+        default=0.0,
+        metadata={
+            "help": "once a part with a joint prior has turned this far, each solved pose is replaced by the "
+            "rotation about the hinge by its twist angle (0: off)"
+        },
+    )
+    relocalise_part_pixels: bool = field(
+        default=False,
+        metadata={
+            "help": "the hinge search scores its IoU only over the pixels the rest of the object does not "
+            "cover (where only the part can change the silhouette)"
+        },
+    )
     relocalise_track_share: float = field(
         default=0.5,
         metadata={
@@ -326,7 +348,8 @@ class Stage1Result:
             never); ``held`` (T,) bool: frames where the part kept its last pose (``min_part_tracks``);
             ``relocalised`` (T,) bool: frames whose pose the hinge search replaced and ``search_iou``
             (T, 2) the silhouette IoU of the solved pose and of the search's best (NaN: no search;
-            ``hinge_relocalise``).
+            ``hinge_relocalise``), ``relocalise_vetoed`` (T,) bool: searched poses the frame-0 tracks
+            refused; ``hinge_projected`` (T,) bool: poses put onto the hinge (``hinge_project_deg``).
     """
 
     part_transforms: np.ndarray
@@ -594,6 +617,72 @@ class Relocalisation:
     angle_deg: float
 
 
+def silhouette_scorer(
+    cloud: CloudTensors,
+    is_part: Tensor,
+    extremes: list[Tensor],
+    target_mask: np.ndarray,
+    occluder_mask: np.ndarray | None,
+    camera: Camera,
+    config: Stage1Config,
+) -> Callable[[Tensor], float]:
+    """``iou(pose)``: silhouette IoU of a part under ``pose`` with the observed mask, in one fixed box.
+
+    The box covers the part's projected centres under every pose of ``extremes`` plus
+    ``crop_margin_px``; outside it nothing depends on the part's pose, so scores of poses within the
+    extremes compare. The silhouette is the thresholded alpha (α > ½, no gradient); pixels under the
+    occluder do not count.
+
+    Args:
+        cloud: canonical Gaussians with the other moving parts where they are at this frame.
+        is_part: (N,) bool Gaussians of the part (at least one).
+        extremes: (4, 4) float64 poses (canonical → world) whose projections the box must hold.
+        target_mask: (H, W) bool observed object mask.
+        occluder_mask: (H, W) bool pixels covered by an occluder (the human), or None.
+        camera: the fixed camera.
+        config: ``crop_margin_px``, ``backend``, ``relocalise_part_pixels`` (score only the pixels where
+            the rest of the object, rendered without the part, has α ≤ ½).
+    """
+    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
+
+    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
+    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
+    part = is_part.to(torch.bool)
+    part_means = cloud.means.to(torch.float64)[part]
+    uv = torch.cat([_project(part_means @ T[:3, :3].T + T[:3, 3], world2cam, k_full) for T in extremes])
+    width, height = int(camera.width), int(camera.height)
+    empty = np.zeros((height, width), dtype=bool)
+    x0, y0, x1, y1 = _crop_box(empty, uv.numpy(), config.crop_margin_px, width, height)
+    K = k_full.clone()
+    K[0, 2] -= x0
+    K[1, 2] -= y0
+    observed = np.asarray(target_mask, dtype=bool)[y0:y1, x0:x1]
+    seen = np.ones_like(observed) if occluder_mask is None else ~np.asarray(occluder_mask, bool)[y0:y1, x0:x1]
+    dtype = cloud.means.dtype
+
+    def silhouette_of(pose: Tensor, opacities: Tensor) -> np.ndarray:
+        with torch.no_grad():
+            means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), part)
+            out = rasterize(
+                means, quats, cloud.scales, opacities, cloud.colors, world2cam.to(dtype), K.to(dtype),
+                x1 - x0, y1 - y0, backend=config.backend,
+            )  # type: ignore[arg-type]  # fmt: skip
+        return out.alpha.numpy() > 0.5
+
+    if config.relocalise_part_pixels:
+        # Pixels the rest of the object covers score the same under every pose of the part.
+        hidden_part = torch.where(part, torch.zeros_like(cloud.opacities), cloud.opacities)
+        rest = silhouette_of(extremes[0], hidden_part)
+        seen = seen & ~rest
+
+    def iou(pose: Tensor) -> float:
+        silhouette = silhouette_of(pose, cloud.opacities)
+        union = int(((silhouette | observed) & seen).sum())
+        return int((silhouette & observed & seen).sum()) / union if union else 0.0
+
+    return iou
+
+
 def relocalise_on_hinge(
     cloud: CloudTensors,
     is_part: Tensor,
@@ -626,46 +715,19 @@ def relocalise_on_hinge(
         occluder_mask: (H, W) bool pixels covered by an occluder (the human), or None.
         camera: the fixed camera.
         config: ``relocalise_range_deg``, ``relocalise_step_deg``, ``relocalise_min_gain``,
-            ``crop_margin_px``, ``backend``.
+            ``relocalise_part_pixels``, ``crop_margin_px``, ``backend``.
     """
-    from arthoi_bench.render.gaussians import rasterize, transform_gaussians
-
     axis = prior.axis.to(torch.float64)
     solved = solved.to(torch.float64)
     theta = float(twist_angle(solved[:3, :3], axis))
     step = math.radians(config.relocalise_step_deg)
     n_steps = max(1, int(round(config.relocalise_range_deg / config.relocalise_step_deg)))
     coarse = theta + step * np.arange(-n_steps, n_steps + 1)
-    world2cam = torch.as_tensor(np.asarray(camera.world2cam), dtype=torch.float64)
-    k_full = torch.as_tensor(np.asarray(camera.K), dtype=torch.float64)
-    part = is_part.to(torch.bool)
-    part_means = cloud.means.to(torch.float64)[part]
-    if len(part_means) == 0:
+    if not bool(is_part.any()):
         return Relocalisation(solved, False, float("nan"), float("nan"), math.degrees(theta))
     # One box for every candidate: the part's projected centres at the extremes and at the solved pose.
     extremes = [solved] + [hinge_pose(prior, float(a)) for a in np.linspace(coarse[0], coarse[-1], 9)]
-    uv = torch.cat([_project(part_means @ T[:3, :3].T + T[:3, 3], world2cam, k_full) for T in extremes])
-    width, height = int(camera.width), int(camera.height)
-    empty = np.zeros((height, width), dtype=bool)
-    x0, y0, x1, y1 = _crop_box(empty, uv.numpy(), config.crop_margin_px, width, height)
-    K = k_full.clone()
-    K[0, 2] -= x0
-    K[1, 2] -= y0
-    observed = np.asarray(target_mask, dtype=bool)[y0:y1, x0:x1]
-    seen = np.ones_like(observed) if occluder_mask is None else ~np.asarray(occluder_mask, bool)[y0:y1, x0:x1]
-    dtype = cloud.means.dtype
-
-    def iou(pose: Tensor) -> float:
-        with torch.no_grad():
-            means, quats = transform_gaussians(cloud.means, cloud.quats, pose.to(dtype), part)
-            out = rasterize(
-                means, quats, cloud.scales, cloud.opacities, cloud.colors, world2cam.to(dtype), K.to(dtype),
-                x1 - x0, y1 - y0, backend=config.backend,
-            )  # type: ignore[arg-type]  # fmt: skip
-        silhouette = out.alpha.numpy() > 0.5
-        union = int(((silhouette | observed) & seen).sum())
-        return int((silhouette & observed & seen).sum()) / union if union else 0.0
-
+    iou = silhouette_scorer(cloud, is_part, extremes, target_mask, occluder_mask, camera, config)
     scores = [iou(hinge_pose(prior, float(a))) for a in coarse]
     best_angle, best_score = float(coarse[int(np.argmax(scores))]), max(scores)
     fine = best_angle + (step / 4) * np.array([-3, -2, -1, 1, 2, 3])
@@ -1131,9 +1193,11 @@ def _adam_on_increment(
         The best pose (``start`` itself when iteration 0 is best or none is finite), the gain at it (a
         copy; None without ``gain``) and the loss per iteration run.
     """
-    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    omega = torch.zeros(3, dtype=torch.float64, requires_grad=not config.translation_only)
     v = torch.zeros(3, dtype=torch.float64, requires_grad=True)
-    groups = [{"params": [omega], "lr": config.lr_rotation}, {"params": [v], "lr": config.lr_translation}]
+    groups = [{"params": [v], "lr": config.lr_translation}]
+    if not config.translation_only:
+        groups.insert(0, {"params": [omega], "lr": config.lr_rotation})
     if gain is not None:
         groups.append({"params": [gain], "lr": config.lr_gain})
     optimiser = torch.optim.Adam(groups)
@@ -1151,7 +1215,8 @@ def _adam_on_increment(
         if not math.isfinite(value):
             break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate
         loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_([omega, v], config.grad_clip)
+        free = [p for p in (omega, v) if p.requires_grad]
+        grad_norm = torch.nn.utils.clip_grad_norm_(free, config.grad_clip)
         if gain is not None:
             torch.nn.utils.clip_grad_norm_([gain], config.grad_clip)
         if not torch.isfinite(grad_norm):
@@ -1293,6 +1358,7 @@ def run_stage1_parts(
     relocalised = np.zeros((n_parts, n_frames), dtype=bool)
     search_iou = np.full((n_parts, n_frames, 2), np.nan)  # (solved, best) IoU of each hinge search
     vetoed = np.zeros((n_parts, n_frames), dtype=bool)
+    projected = np.zeros((n_parts, n_frames), dtype=bool)  # poses put onto the hinge (hinge_project_deg)
     # After a relocalisation the last step is a correction, not a velocity: the next warm start and L_s
     # look back one pose only (as at t = 1).
     velocity_known = [True] * n_parts
@@ -1364,6 +1430,11 @@ def run_stage1_parts(
                     current[k] = found.pose
                     relocalised[k, t] = True
                     velocity_known[k] = False
+            if config.hinge_project_deg > 0 and hinges[k] is not None and not relocalised[k, t]:
+                angle = float(twist_angle(current[k][:3, :3].to(torch.float64), hinges[k].axis))
+                if abs(math.degrees(angle)) >= config.hinge_project_deg:
+                    current[k] = hinge_pose(hinges[k], angle)
+                    projected[k, t] = True
             per_frame[k, t] = time.perf_counter() - start
             if gains[k] is not None:
                 gain_history[k, t] = gains[k].numpy()
@@ -1388,7 +1459,7 @@ def run_stage1_parts(
             {"total_s": total, "per_frame_s": per_frame[k], "iterations": iterations[k],
              "colour_gain": gain_history[k], "joint_prior_from": int(joint_prior_from[k]),
              "held": held[k], "relocalised": relocalised[k], "search_iou": search_iou[k],
-             "relocalise_vetoed": vetoed[k]},
+             "relocalise_vetoed": vetoed[k], "hinge_projected": projected[k]},
         )  # fmt: skip
         for k in range(n_parts)
     ]
