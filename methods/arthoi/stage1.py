@@ -1201,6 +1201,7 @@ def _adam_on_increment(
     if gain is not None:
         groups.append({"params": [gain], "lr": config.lr_gain})
     optimiser = torch.optim.Adam(groups)
+    free = [omega, v] if omega.requires_grad else [v]  # the increment's optimised blocks
     to_centroid, from_centroid = _translation(centroid), _translation(-centroid)
     history: list[float] = []
     max_step_rad = math.radians(config.max_step_deg)
@@ -1215,7 +1216,6 @@ def _adam_on_increment(
         if not math.isfinite(value):
             break  # e.g. Gaussians pushed behind the camera: keep the best finite iterate
         loss.backward()
-        free = [p for p in (omega, v) if p.requires_grad]
         grad_norm = torch.nn.utils.clip_grad_norm_(free, config.grad_clip)
         if gain is not None:
             torch.nn.utils.clip_grad_norm_([gain], config.grad_clip)
