@@ -158,6 +158,9 @@ def test_arthoi_on_short_sample(short_sample: Sample) -> None:
     assert n_parts in (1, 2)
     _check(result, short_sample, n_parts)
     assert {"gaussians", "segmentation", "total"} <= set(result.timings)
+    if n_parts == 2:  # Stage I ran: per part, its searched frames and where its hinge became a box edge
+        assert result.diagnostics["stage1_relocalised"].shape == (1, short_sample.n_frames)
+        assert result.diagnostics["stage1_edge_hinge_from"].shape == (1,)
 
 
 def test_rigid_on_short_sample(short_sample: Sample, tmp_path: Path) -> None:
@@ -184,3 +187,7 @@ def test_moving_sample(tmp_path_factory: pytest.TempPathFactory, ablation: str) 
     _check(result, sample, 2)
     assert np.isfinite(result.diagnostics["stage1_loss_curves"][1:, 0]).all()
     assert result.diagnostics["n_binding_pairs"] >= 0
+    # One moving part: its searched frames and the frame its hinge became a box edge (−1: never).
+    assert result.diagnostics["stage1_relocalised"].shape == (1, sample.n_frames)
+    assert result.diagnostics["stage1_edge_hinge_from"].shape == (1,)
+    assert -1 <= int(result.diagnostics["stage1_edge_hinge_from"][0]) < sample.n_frames

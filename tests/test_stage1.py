@@ -1028,3 +1028,84 @@ def test_box_axes_and_hinge_snapping_have_known_values() -> None:
     exact = fit_hinge_prior(poses, part, config, edge_directions=edges)
     assert exact is not None and abs(float(exact.axis.numpy() @ hinge)) == pytest.approx(1.0, abs=1e-3)
     assert np.linalg.norm(np.cross(exact.pivot.numpy() - pivot, hinge)) < 5e-3
+
+
+def test_box_edge_lines_and_edge_hinge_have_known_values() -> None:
+    from arthoi_bench.methods.arthoi.stage1 import box_axes, box_edge_lines, edge_hinge, fit_hinge_prior
+
+    rng = np.random.default_rng(2)
+    rotation = axis_angle_to_matrix(np.array([0.2, 1.0, 0.1]) / np.linalg.norm([0.2, 1.0, 0.1]), 0.5)
+    centre = np.array([0.1, -0.2, 2.0])
+    door = rng.uniform(-0.5, 0.5, size=(4000, 3)) * [0.6, 1.0, 0.04] @ rotation.T + centre  # 60 × 100 × 4 cm
+    directions, through = box_edge_lines(door, box_axes(door))
+    assert directions.shape == through.shape == (12, 3)
+    local = (through - centre) @ rotation  # the edges' midpoints in the door's frame
+    found = set()
+    for group in range(3):  # four edges per box axis, at its corners (1 % trimmed: 1 % of the extent inside)
+        rows = slice(4 * group, 4 * group + 4)
+        along = int(np.argmax(np.abs(directions[4 * group] @ rotation)))  # box_axes' order is its own
+        found.add(along)
+        assert np.abs(np.abs(directions[rows] @ rotation[:, along]) - 1.0).max() < 1e-3
+        others = [b for b in range(3) if b != along]
+        half_extents = np.array([0.3, 0.5, 0.02])[others]
+        np.testing.assert_allclose(np.abs(local[rows][:, others]), np.tile(half_extents, (4, 1)), atol=0.015)
+        np.testing.assert_allclose(local[rows][:, along], 0.0, atol=0.01)
+    assert found == {0, 1, 2}
+
+    hinge = rotation[:, 1]  # the door's vertical edge on its +x side, at its front face
+    side = centre + 0.3 * rotation[:, 0] + 0.02 * rotation[:, 2]
+    points = torch.as_tensor(door[::16])
+    angles = np.radians([0, 10, 20])
+    about_edge = torch.as_tensor(np.stack([revolute_transform(hinge, side, a) for a in angles]))
+    axis, pivot = edge_hinge(about_edge, points, (directions, through), -hinge)
+    assert float(axis @ hinge) == pytest.approx(-1.0, abs=1e-3)  # signed like the fitted axis given
+    assert np.linalg.norm(np.cross(pivot - side, hinge)) < 0.01
+    # Poses that turn about a line 12 cm inside the door (the least-squares pivot of drifting poses):
+    # the plain fit keeps that line, the edge prior takes the nearest edge that explains the motion.
+    inside = side - 0.12 * rotation[:, 0]
+    drifting = torch.as_tensor(np.stack([revolute_transform(hinge, inside, a) for a in angles]))
+    config = Stage1Config(joint_prior=True, joint_prior_min_deg=15.0, hinge_snap_deg=10.0)
+    fitted = fit_hinge_prior(drifting, torch.as_tensor(door), config, edge_directions=box_axes(door))
+    assert fitted is not None and np.linalg.norm(np.cross(fitted.pivot.numpy() - inside, hinge)) < 1e-3
+    lines = (directions, through)
+    on_edge = fit_hinge_prior(drifting, torch.as_tensor(door), config, edge_lines=lines)
+    assert on_edge is not None and abs(float(on_edge.axis.numpy() @ hinge)) == pytest.approx(1.0, abs=1e-3)
+    assert np.linalg.norm(np.cross(on_edge.pivot.numpy() - side, hinge)) < 0.03  # the +x side, either face
+    # Not turned far enough: no prior either way.
+    assert fit_hinge_prior(drifting[:2], torch.as_tensor(door), config, edge_lines=lines) is None
+
+
+def test_edge_search_takes_the_door_edge_when_the_fitted_hinge_is_off(door_scene) -> None:  # noqa: ANN001
+    """Frames 1–3 carry tracks of a door turning about a line 20 cm inside it (poses that drift put the
+    least-squares pivot there), then the tracks die. The hinge fitted to those poses is off by 20 cm;
+    the search along it cannot match the silhouette, the one along the door's box edge (2 cm off the
+    true hinge, the box being trimmed) can, and with ``hinge_edge_search`` that edge becomes the hinge."""
+    sample, cloud, is_dynamic, _, track_gaussians, _, gt = door_scene
+    inside = HINGE_PIVOT + [0.2, 0.0, 0.0]
+    K, world2cam = sample.camera.K, sample.camera.world2cam
+    tracks = np.full((len(gt), len(track_gaussians), 2), np.nan)
+    for t in range(4):
+        pose = revolute_transform(HINGE_AXIS, inside, np.radians(5.0 * t))
+        world = cloud.means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
+        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
+        tracks[t] = cam[:, :2] / cam[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    config = Stage1Config(
+        min_part_tracks=6, joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True,
+        relocalise_min_gain=0.02,
+    )  # fmt: skip
+    fitted = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, config)
+    edge = run_stage1(
+        sample, cloud, is_dynamic, tracks, track_gaussians, None,
+        dataclasses.replace(config, hinge_edge_search=True),
+    )  # fmt: skip
+    assert fitted.timings["edge_hinge_from"] == -1
+    assert 4 <= edge.timings["edge_hinge_from"] < len(gt)
+    door = cloud.means[is_dynamic]
+
+    def point_error_m(poses: np.ndarray, t: int) -> float:  # mean distance of the door's points from truth
+        moved = door @ poses[t, :3, :3].T + poses[t, :3, 3]
+        return float(np.linalg.norm(moved - (door @ gt[t, :3, :3].T + gt[t, :3, 3]), axis=1).mean())
+
+    last = len(gt) - 1
+    assert point_error_m(edge.part_transforms, last) < 0.02
+    assert point_error_m(fitted.part_transforms, last) > 2 * point_error_m(edge.part_transforms, last)

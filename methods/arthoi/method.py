@@ -231,6 +231,20 @@ class ArthoiConfig(StageOptions):
             "part's oriented bounding box is turned onto that edge's direction (0: off; beyond the paper)"
         },
     )
+    hinge_edge_search: bool = field(
+        default=True,
+        metadata={
+            "help": "Stage I: the hinge search also tries the edge of the part's oriented bounding box its "
+            "poses so far turn about most nearly; once that edge's best silhouette IoU beats the fitted "
+            "hinge's by relocalise_min_gain, the edge is the part's hinge from then on (beyond the paper)"
+        },
+    )
+    hinge_edge_trim_percent: float = field(
+        default=1.0,
+        metadata={
+            "help": "Stage I: hinge_edge_search's box spans these percentiles of the part's points, per end"
+        },
+    )
     hinge_relocalise: bool = field(
         default=True,
         metadata={
@@ -835,6 +849,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     timings["stage1"] = time.perf_counter() - tic
     diagnostics["stage1_loss_curves"] = summed_loss_curves(stage1)
     diagnostics["stage1_iterations"] = np.sum([np.asarray(r.timings["iterations"]) for r in stage1], axis=0)
+    # Per moving part: frames whose pose the hinge search replaced, and where the hinge became a box edge.
+    diagnostics["stage1_relocalised"] = np.stack([np.asarray(r.timings["relocalised"]) for r in stage1])
+    diagnostics["stage1_edge_hinge_from"] = np.array([r.timings["edge_hinge_from"] for r in stage1])
 
     moving = [r.part_transforms for r in stage1]
     transforms = np.stack([np.broadcast_to(np.eye(4), moving[0].shape), *moving])
@@ -854,7 +871,9 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     ctx.log(
         f"arthoi: sample '{sample.id}': {n_parts} moving part(s), {int(is_dynamic.sum())}/{len(cloud)} "
         f"dynamic Gaussians, {len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound "
-        f"tracks, joint(s) {joint_names}, stage I {timings['stage1']:.1f} s"
+        f"tracks, joint(s) {joint_names}, stage I {timings['stage1']:.1f} s; hinge search taken on "
+        f"{diagnostics['stage1_relocalised'].sum(axis=1).tolist()} frame(s) per part, box-edge hinge from "
+        f"frame {diagnostics['stage1_edge_hinge_from'].tolist()} (−1: never)"
     )
     timings["total"] = time.perf_counter() - start
     return HOIResult(

@@ -84,6 +84,16 @@ Beyond the paper (tested on a scene with a known answer):
   median of over ``relocalise_track_px`` from it. The next frame then extrapolates no velocity. Tracks
   re-seeded at a wrong pose agree with it, and a door held edge-on (no Gaussian facing the camera to
   bind new tracks to) never moves again: the silhouette is the evidence that has no history.
+- **Edge hinge** (``hinge_edge_search``; off here, on in the ``arthoi`` method): on the frames the hinge
+  search runs, it also searches along the edge of the part's trimmed bounding box (:func:`box_edge_lines`)
+  that runs along the box axis nearest the fitted hinge and about which the poses so far turn most
+  nearly (:func:`edge_hinge`). Once that search's best silhouette IoU beats the fitted hinge's by
+  ``relocalise_min_gain``, the edge is the part's hinge from then on (refitted each frame among the
+  four edges). Doors, lids and flaps turn about an edge; the least-squares pivot of poses that lag
+  or drift does not (27 cm off a door's hinge with its axis within 0.5°), and a search along a wrong
+  hinge finds wrong angles. The silhouette decides, because a segmentation that takes in more than
+  the panel gives a box whose edges are no hinge either (always using the edge broke two synth-artic
+  samples).
 - **Measured and left off** (docs/arthoi.md, synth-hoi): ``relocalise_part_pixels`` (the hinge search
   scores only pixels the rest of the object does not cover), ``hinge_project_deg`` (solved poses replaced
   by the rotation about the fitted hinge by their twist) and ``translation_only`` (the rotation frozen at
@@ -241,6 +251,18 @@ class Stage1Config:
             "oriented bounding box is turned onto it (0: off; beyond the paper)"
         },
     )
+    hinge_edge_search: bool = field(
+        default=False,
+        metadata={
+            "help": "with hinge_relocalise: the hinge search also tries the edge of the part's oriented "
+            "bounding box the poses so far turn about most nearly; once its best silhouette beats the fitted "
+            "hinge's by relocalise_min_gain, that edge is the part's hinge from then on (beyond the paper)"
+        },
+    )
+    hinge_edge_trim_percent: float = field(
+        default=1.0,
+        metadata={"help": "hinge_edge_search's box spans these percentiles of the part's points, per end"},
+    )
     hinge_relocalise: bool = field(
         default=False,
         metadata={
@@ -349,7 +371,9 @@ class Stage1Result:
             ``relocalised`` (T,) bool: frames whose pose the hinge search replaced and ``search_iou``
             (T, 2) the silhouette IoU of the solved pose and of the search's best (NaN: no search;
             ``hinge_relocalise``), ``relocalise_vetoed`` (T,) bool: searched poses the frame-0 tracks
-            refused; ``hinge_projected`` (T,) bool: poses put onto the hinge (``hinge_project_deg``).
+            refused; ``hinge_projected`` (T,) bool: poses put onto the hinge (``hinge_project_deg``);
+            ``edge_hinge_from``: the frame from which the part's hinge is a box edge (−1: never;
+            ``hinge_edge_search``).
     """
 
     part_transforms: np.ndarray
@@ -531,6 +555,77 @@ def box_axes(points: np.ndarray, trim_percent: float = 2.0, rounds: int = 2) -> 
     return axes
 
 
+def box_edge_lines(
+    points: np.ndarray, axes: np.ndarray, trim_percent: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The 12 edge lines of the oriented box with edge directions ``axes`` around a part's points.
+
+    The box spans the ``trim_percent`` … ``100 − trim_percent`` percentiles of the points along each
+    axis (a few stray points of the segmentation do not move its faces).
+
+    Args:
+        points: (N, 3) canonical points of the part, metres.
+        axes: (3, 3) unit edge directions (rows), e.g. :func:`box_axes`.
+        trim_percent: percentile trimmed at either end of each axis.
+
+    Returns:
+        ``(directions, through)``: (12, 3) unit direction of each edge line (the row of ``axes`` it runs
+        along) and (12, 3) the midpoint of each edge, metres; edges along axis a are rows 4a … 4a + 3.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    axes = np.asarray(axes, dtype=np.float64)
+    local = points @ axes.T
+    low = np.percentile(local, trim_percent, axis=0)
+    high = np.percentile(local, 100 - trim_percent, axis=0)
+    directions, through = [], []
+    for along in range(3):
+        first, second = (b for b in range(3) if b != along)
+        for u in (low[first], high[first]):
+            for v in (low[second], high[second]):
+                corner = np.zeros(3)
+                corner[first], corner[second], corner[along] = u, v, 0.5 * (low[along] + high[along])
+                directions.append(axes[along])
+                through.append(corner @ axes)
+    return np.array(directions), np.array(through)
+
+
+def edge_hinge(
+    poses: Tensor, points: Tensor, lines: tuple[np.ndarray, np.ndarray], fitted_axis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box edge, along the box axis nearest a fitted hinge axis, about which a part's poses turn.
+
+    The direction is the box axis nearest ``fitted_axis`` (a door's box edges along its other axes are
+    no hinge of a motion that turns it about this one, but a line through a part that barely moves
+    can score better than a true edge 18 cm off: a slab's edge along the axis of no rotation). Of the
+    four edges along it, each is scored by the mean over the poses and the points of the squared
+    distance between a point under the pose and the same point turned about the edge by the pose's own
+    twist (:func:`hinge_residual`, no margin); the least wins.
+
+    Args:
+        poses: (t + 1, 4, 4) float64 canonical → world transforms so far.
+        points: (P, 3) float64 canonical points of the part, metres.
+        lines: ``(directions, through)`` of :func:`box_edge_lines` (edges along box axis a: rows 4a … 4a + 3).
+        fitted_axis: (3,) the fitted hinge axis; the result is signed like it.
+
+    Returns:
+        ``(axis, pivot)``: (3,) unit axis and (3,) a point on it, metres.
+    """
+    directions, through = lines
+    along = int(np.argmax(np.abs(directions[::4] @ fitted_axis)))
+    directions, through = directions[4 * along : 4 * along + 4], through[4 * along : 4 * along + 4]
+    scores = []
+    for direction, point in zip(directions, through, strict=True):
+        line = HingePrior(
+            torch.as_tensor(direction, dtype=torch.float64),
+            torch.as_tensor(point, dtype=torch.float64),
+            points,
+        )
+        scores.append(float(torch.stack([hinge_residual(pose, line) for pose in poses]).mean()))
+    best = int(np.argmin(scores))
+    sign = 1.0 if float(directions[best] @ fitted_axis) >= 0 else -1.0
+    return directions[best] * sign, through[best].copy()
+
+
 def snap_axis(axis: np.ndarray, directions: np.ndarray, max_deg: float) -> np.ndarray | None:
     """The row of ``directions`` (signed like ``axis``) within ``max_deg`` degrees of ``axis``, or None."""
     cosines = directions @ axis
@@ -546,6 +641,7 @@ def fit_hinge_prior(
     config: Stage1Config,
     max_points: int = 256,
     edge_directions: np.ndarray | None = None,
+    edge_lines: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> HingePrior | None:
     """The joint prior of a part from its poses at frames 0 … t, or None before it applies.
 
@@ -565,6 +661,10 @@ def fit_hinge_prior(
         config: ``joint_prior_min_deg``, ``hinge_snap_deg``.
         max_points: at most this many of ``part_points`` (every k-th) measure ``L_j``.
         edge_directions: (3, 3) unit rows, or None (no snapping).
+        edge_lines: the part's box edge lines (:func:`box_edge_lines`), or None. Given, the hinge is
+            the edge line the poses so far turn about most nearly (:func:`edge_hinge`; no snapping):
+            the least-squares pivot of poses that lag or drift can lie far from the part (27 cm off a
+            door's hinge, with the axis within 0.5°; ``hinge_edge_search``).
     """
     from arthoi_bench.methods.common.joint_fit import fit_joint, revolute_pivot
 
@@ -578,12 +678,14 @@ def fit_hinge_prior(
     if joint.joint_type != "revolute":  # not yet turned min_rad (or not turning at all)
         return None
     axis, pivot = joint.axis, joint.pivot
-    if config.hinge_snap_deg > 0 and edge_directions is not None:
+    stride = max(1, math.ceil(len(points) / max_points))
+    if edge_lines is not None:
+        axis, pivot = edge_hinge(poses.detach().to(torch.float64), points[::stride], edge_lines, axis)
+    elif config.hinge_snap_deg > 0 and edge_directions is not None:
         snapped = snap_axis(axis, edge_directions, config.hinge_snap_deg)
         if snapped is not None:
             axis = snapped
             pivot = revolute_pivot(motions[:, :3, :3], motions[:, :3, 3], axis, centroid)
-    stride = max(1, math.ceil(len(points) / max_points))
     return HingePrior(
         torch.as_tensor(axis, dtype=torch.float64), torch.as_tensor(pivot, dtype=torch.float64),
         points[::stride].clone(),
@@ -1352,8 +1454,17 @@ def run_stage1_parts(
     n_frame0_tracks = 0 if tracks is None else int(np.asarray(tracks).shape[1])
     watch_frame0 = config.hinge_relocalise and track_gaussians is not None and n_frame0_tracks > 0
     frame0_at_1 = np.zeros(n_parts, dtype=np.int64)
-    if joint_prior and config.hinge_snap_deg > 0:
+    lines: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n_parts
+    edge_search = joint_prior and config.hinge_relocalise and config.hinge_edge_search
+    on_edge = np.zeros(n_parts, dtype=bool)  # the part's hinge is a box edge (the search's verdict)
+    edge_hinge_from = np.full(n_parts, -1, dtype=np.int64)
+    if joint_prior and (config.hinge_snap_deg > 0 or edge_search):
         edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
+    if edge_search:
+        lines = [
+            box_edge_lines(tensors.means[masks[k]].numpy(), edges[k], config.hinge_edge_trim_percent)
+            for k in range(n_parts)
+        ]
     held = np.zeros((n_parts, n_frames), dtype=bool)
     relocalised = np.zeros((n_parts, n_frames), dtype=bool)
     search_iou = np.full((n_parts, n_frames, 2), np.nan)  # (solved, best) IoU of each hinge search
@@ -1419,6 +1530,20 @@ def run_stage1_parts(
                     view, masks[k], current[k], hinges[k], sample.masks.object[t],
                     None if occluders is None else occluders[t], sample.camera, config,
                 )  # fmt: skip
+                if edge_search and not on_edge[k]:
+                    # The same search along the box edge the poses so far turn about most nearly: where
+                    # its silhouette is clearly better, the fitted hinge is what held the part back.
+                    edge_prior = fit_hinge_prior(
+                        torch.stack(poses[k]), tensors.means[masks[k]], config, edge_lines=lines[k]
+                    )
+                    if edge_prior is not None:
+                        along_edge = relocalise_on_hinge(
+                            view, masks[k], current[k], edge_prior, sample.masks.object[t],
+                            None if occluders is None else occluders[t], sample.camera, config,
+                        )  # fmt: skip
+                        if along_edge.iou_best >= found.iou_best + config.relocalise_min_gain:
+                            on_edge[k], edge_hinge_from[k] = True, t
+                            hinges[k], found = edge_prior, along_edge
                 search_iou[k, t] = found.iou_solved, found.iou_best
                 n_check = 0 if frame0_tracks is None else len(frame0_tracks[0])
                 if found.taken and n_check >= config.relocalise_check_tracks:
@@ -1442,8 +1567,9 @@ def run_stage1_parts(
             poses[k].append(current[k])
             if joint_prior:
                 hinges[k] = fit_hinge_prior(
-                    torch.stack(poses[k]), tensors.means[masks[k]], config, edge_directions=edges[k]
-                )
+                    torch.stack(poses[k]), tensors.means[masks[k]], config, edge_directions=edges[k],
+                    edge_lines=lines[k] if on_edge[k] else None,
+                )  # fmt: skip
                 if hinges[k] is not None and joint_prior_from[k] < 0:
                     joint_prior_from[k] = t + 1
         if refresh is not None:
@@ -1459,7 +1585,8 @@ def run_stage1_parts(
             {"total_s": total, "per_frame_s": per_frame[k], "iterations": iterations[k],
              "colour_gain": gain_history[k], "joint_prior_from": int(joint_prior_from[k]),
              "held": held[k], "relocalised": relocalised[k], "search_iou": search_iou[k],
-             "relocalise_vetoed": vetoed[k], "hinge_projected": projected[k]},
+             "relocalise_vetoed": vetoed[k], "hinge_projected": projected[k],
+             "edge_hinge_from": int(edge_hinge_from[k])},
         )  # fmt: skip
         for k in range(n_parts)
     ]
