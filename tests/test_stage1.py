@@ -1031,7 +1031,15 @@ def test_box_axes_and_hinge_snapping_have_known_values() -> None:
 
 
 def test_box_edge_lines_and_edge_hinge_have_known_values() -> None:
-    from arthoi_bench.methods.arthoi.stage1 import box_axes, box_edge_lines, edge_hinge, fit_hinge_prior
+    from arthoi_bench.methods.arthoi.stage1 import (
+        HingePrior,
+        box_axes,
+        box_edge_lines,
+        edge_hinge,
+        fit_hinge_prior,
+        hinge_residual,
+        line_residuals,
+    )
 
     rng = np.random.default_rng(2)
     rotation = axis_angle_to_matrix(np.array([0.2, 1.0, 0.1]) / np.linalg.norm([0.2, 1.0, 0.1]), 0.5)
@@ -1059,6 +1067,14 @@ def test_box_edge_lines_and_edge_hinge_have_known_values() -> None:
     about_edge = torch.as_tensor(np.stack([revolute_transform(hinge, side, a) for a in angles]))
     axis, pivot = edge_hinge(about_edge, points, (directions, through), -hinge)
     assert float(axis @ hinge) == pytest.approx(-1.0, abs=1e-3)  # signed like the fitted axis given
+    # The batched residual is hinge_residual's mean over poses, line for line.
+    wobbling = about_edge.clone()
+    wobbling[1:, :3, :3] = torch.as_tensor(axis_angle_to_matrix(rotation[:, 0], 0.1)) @ wobbling[1:, :3, :3]
+    batched = line_residuals(wobbling.numpy(), points.numpy(), directions, through)
+    for index in range(12):
+        line = HingePrior(torch.as_tensor(directions[index]), torch.as_tensor(through[index]), points)
+        looped = float(torch.stack([hinge_residual(pose, line) for pose in wobbling]).mean())
+        assert batched[index] == pytest.approx(looped, rel=1e-9, abs=1e-15)
     assert np.linalg.norm(np.cross(pivot - side, hinge)) < 0.01
     # Poses that turn about a line 12 cm inside the door (the least-squares pivot of drifting poses):
     # the plain fit keeps that line, the edge prior takes the nearest edge that explains the motion.

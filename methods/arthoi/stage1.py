@@ -589,6 +589,46 @@ def box_edge_lines(
     return np.array(directions), np.array(through)
 
 
+def line_residuals(
+    poses: np.ndarray, points: np.ndarray, directions: np.ndarray, through: np.ndarray
+) -> np.ndarray:
+    """Mean over poses and points of :func:`hinge_residual` (no margin) for each of several lines, batched.
+
+    The twist of each pose about a line's direction a is ``2 atan2(a · vee(R − Rᵀ), 1 + tr R)``, the
+    quaternion formula of :func:`twist_angle` with both arguments scaled by 4w > 0 (a rotation under
+    180°; at exactly 180° it reads 0).
+
+    Args:
+        poses: (T, 4, 4) float64 canonical → world transforms.
+        points: (P, 3) canonical points, metres.
+        directions: (L, 3) unit line directions.
+        through: (L, 3) a point on each line, metres.
+
+    Returns:
+        (L,) mean squared distance, m².
+    """
+    from arthoi_bench.geometry.rotations import axis_angle_to_matrix
+
+    rotations, translations = poses[:, :3, :3], poses[:, :3, 3]
+    moved = np.einsum("tij,pj->tpi", rotations, points) + translations[:, None]  # (T, P, 3)
+    vee = np.stack(
+        [
+            rotations[:, 2, 1] - rotations[:, 1, 2],
+            rotations[:, 0, 2] - rotations[:, 2, 0],
+            rotations[:, 1, 0] - rotations[:, 0, 1],
+        ],
+        axis=-1,
+    )  # (T, 3)
+    cosine_term = 1.0 + np.trace(rotations, axis1=1, axis2=2)  # (T,)
+    scores = np.empty(len(directions))
+    for index, (direction, point) in enumerate(zip(directions, through, strict=True)):
+        theta = 2.0 * np.arctan2(vee @ direction, cosine_term)
+        about_line = axis_angle_to_matrix(direction, theta)  # (T, 3, 3)
+        on_line = np.einsum("tij,pj->tpi", about_line, points - point) + point
+        scores[index] = float(((moved - on_line) ** 2).sum(axis=-1).mean())
+    return scores
+
+
 def edge_hinge(
     poses: Tensor, points: Tensor, lines: tuple[np.ndarray, np.ndarray], fitted_axis: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -613,14 +653,7 @@ def edge_hinge(
     directions, through = lines
     along = int(np.argmax(np.abs(directions[::4] @ fitted_axis)))
     directions, through = directions[4 * along : 4 * along + 4], through[4 * along : 4 * along + 4]
-    scores = []
-    for direction, point in zip(directions, through, strict=True):
-        line = HingePrior(
-            torch.as_tensor(direction, dtype=torch.float64),
-            torch.as_tensor(point, dtype=torch.float64),
-            points,
-        )
-        scores.append(float(torch.stack([hinge_residual(pose, line) for pose in poses]).mean()))
+    scores = line_residuals(poses.detach().numpy(), points.detach().numpy(), directions, through)
     best = int(np.argmin(scores))
     sign = 1.0 if float(directions[best] @ fitted_axis) >= 0 else -1.0
     return directions[best] * sign, through[best].copy()
