@@ -630,7 +630,10 @@ def line_residuals(
 
 
 def edge_hinge(
-    poses: Tensor, points: Tensor, lines: tuple[np.ndarray, np.ndarray], fitted_axis: np.ndarray
+    poses: np.ndarray | Tensor,
+    points: np.ndarray | Tensor,
+    lines: tuple[np.ndarray, np.ndarray],
+    fitted_axis: np.ndarray | Tensor,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The box edge, along the box axis nearest a fitted hinge axis, about which a part's poses turn.
 
@@ -651,9 +654,12 @@ def edge_hinge(
         ``(axis, pivot)``: (3,) unit axis and (3,) a point on it, metres.
     """
     directions, through = lines
+    fitted_axis = np.asarray(fitted_axis, dtype=np.float64)
     along = int(np.argmax(np.abs(directions[::4] @ fitted_axis)))
     directions, through = directions[4 * along : 4 * along + 4], through[4 * along : 4 * along + 4]
-    scores = line_residuals(poses.detach().numpy(), points.detach().numpy(), directions, through)
+    scores = line_residuals(
+        np.asarray(poses, dtype=np.float64), np.asarray(points, dtype=np.float64), directions, through
+    )
     best = int(np.argmin(scores))
     sign = 1.0 if float(directions[best] @ fitted_axis) >= 0 else -1.0
     return directions[best] * sign, through[best].copy()
@@ -713,7 +719,7 @@ def fit_hinge_prior(
     axis, pivot = joint.axis, joint.pivot
     stride = max(1, math.ceil(len(points) / max_points))
     if edge_lines is not None:
-        axis, pivot = edge_hinge(poses.detach().to(torch.float64), points[::stride], edge_lines, axis)
+        axis, pivot = edge_hinge(motions, points[::stride], edge_lines, axis)
     elif config.hinge_snap_deg > 0 and edge_directions is not None:
         snapped = snap_axis(axis, edge_directions, config.hinge_snap_deg)
         if snapped is not None:
@@ -1565,18 +1571,22 @@ def run_stage1_parts(
                 )  # fmt: skip
                 if edge_search and not on_edge[k]:
                     # The same search along the box edge the poses so far turn about most nearly: where
-                    # its silhouette is clearly better, the fitted hinge is what held the part back.
-                    edge_prior = fit_hinge_prior(
-                        torch.stack(poses[k]), tensors.means[masks[k]], config, edge_lines=lines[k]
+                    # its silhouette is clearly better, the fitted hinge is what held the part back. The
+                    # fitted hinge (same poses) gives the direction; snapping keeps its nearest box axis.
+                    fitted = hinges[k]
+                    axis, pivot = edge_hinge(torch.stack(poses[k]), fitted.points, lines[k], fitted.axis)
+                    edge_prior = HingePrior(
+                        torch.as_tensor(axis, dtype=torch.float64),
+                        torch.as_tensor(pivot, dtype=torch.float64),
+                        fitted.points,
                     )
-                    if edge_prior is not None:
-                        along_edge = relocalise_on_hinge(
-                            view, masks[k], current[k], edge_prior, sample.masks.object[t],
-                            None if occluders is None else occluders[t], sample.camera, config,
-                        )  # fmt: skip
-                        if along_edge.iou_best >= found.iou_best + config.relocalise_min_gain:
-                            on_edge[k], edge_hinge_from[k] = True, t
-                            hinges[k], found = edge_prior, along_edge
+                    along_edge = relocalise_on_hinge(
+                        view, masks[k], current[k], edge_prior, sample.masks.object[t],
+                        None if occluders is None else occluders[t], sample.camera, config,
+                    )  # fmt: skip
+                    if along_edge.iou_best >= found.iou_best + config.relocalise_min_gain:
+                        on_edge[k], edge_hinge_from[k] = True, t
+                        hinges[k], found = edge_prior, along_edge
                 search_iou[k, t] = found.iou_solved, found.iou_best
                 n_check = 0 if frame0_tracks is None else len(frame0_tracks[0])
                 if found.taken and n_check >= config.relocalise_check_tracks:
