@@ -158,9 +158,10 @@ def test_arthoi_on_short_sample(short_sample: Sample) -> None:
     assert n_parts in (1, 2)
     _check(result, short_sample, n_parts)
     assert {"gaussians", "segmentation", "total"} <= set(result.timings)
-    if n_parts == 2:  # Stage I ran: per part, its searched frames and where its hinge became a box edge
+    if n_parts == 2:  # Stage I ran: per part, its searched frames, where its hinge became a box edge
         assert result.diagnostics["stage1_relocalised"].shape == (1, short_sample.n_frames)
         assert result.diagnostics["stage1_edge_hinge_from"].shape == (1,)
+        assert result.diagnostics["stage1_slide_from"].shape == (1,)  # and where it began to slide
 
 
 def test_rigid_on_short_sample(short_sample: Sample, tmp_path: Path) -> None:
@@ -191,3 +192,4 @@ def test_moving_sample(tmp_path_factory: pytest.TempPathFactory, ablation: str) 
     assert result.diagnostics["stage1_relocalised"].shape == (1, sample.n_frames)
     assert result.diagnostics["stage1_edge_hinge_from"].shape == (1,)
     assert -1 <= int(result.diagnostics["stage1_edge_hinge_from"][0]) < sample.n_frames
+    assert -1 <= int(result.diagnostics["stage1_slide_from"][0]) < sample.n_frames

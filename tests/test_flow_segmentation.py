@@ -580,6 +580,42 @@ def test_region_veto_takes_away_regions_the_votes_reject_and_never_adds() -> Non
     assert not strict[0][:, 20:].any() and not strict[0][:, 10:20].any()
 
 
+def test_region_veto_decides_crease_and_thin_region_pixels_by_their_nearest_tracks() -> None:
+    """``pixel_k``: a crease column (region 0) and a region with too few votes are decided pixel by
+    pixel by the nearest voting tracks; pixels with no track within ``pixel_px`` stay, decided regions
+    are left to the region vote, ``pixel_k = 0`` is the region vote alone, and with ``still`` only the
+    static votes of tracks that stayed still count against a pixel."""
+    from arthoi_bench.methods.arthoi.flow_segmentation import region_veto
+
+    regions = np.zeros((20, 30), dtype=np.int32)
+    regions[:, :10], regions[:, 20:] = 1, 2  # columns 10–19: a crease band, region 0
+    regions[15:, 20:] = 3  # a strip with two votes only: undecided by the region vote
+    part = np.ones((20, 30), dtype=bool)
+    pixels = [(12.0, r) for r in range(0, 10, 2)]  # static tracks along column 12, rows 0–8
+    votes = [0] * len(pixels)
+    pixels += [(17.0, r) for r in range(0, 10, 2)]  # the part's along column 17
+    votes += [1] * 5
+    pixels += [(25.0, r) for r in range(0, 12, 2)]  # region 2: six votes for the part (decided, kept)
+    votes += [1] * 6
+    pixels += [(21.0, 17.0), (22.0, 18.0)]  # region 3: two static votes
+    votes += [0, 0]
+    pixels, votes = np.array(pixels), np.array(votes)
+    plain, _ = region_veto([part], regions, pixels, votes)
+    np.testing.assert_array_equal(plain[0], part)  # nothing decided against the part
+    masks, removed = region_veto([part], regions, pixels, votes, pixel_k=3, pixel_px=3.0)
+    mask = masks[0]
+    assert not mask[0:9, 10:15].any() and mask[0:9, 15:20].all()  # by the static / the part's tracks
+    assert mask[14:, 10:18].all()  # no track within 3 px of these band pixels: they stay
+    assert not mask[16:20, 20:24].any() and mask[15:, 26:].all()  # region 3: near its static votes only
+    assert mask[:15, 20:].all() and mask[:, :10].all()  # decided regions keep the region vote's verdict
+    assert removed == int((~mask).sum())
+    # Static votes of tracks that moved (dragged, not rigid) do not count against a pixel; still ones do.
+    still = np.ones(len(votes), dtype=bool)
+    still[:5] = False  # the column-12 tracks moved
+    masks, _ = region_veto([part], regions, pixels, votes, pixel_k=3, pixel_px=3.0, still=still)
+    assert masks[0][0:9, 10:20].all() and not masks[0][16:20, 20:24].any()
+
+
 def test_through_thickness_labels_reach_a_panels_back_and_not_a_boxs() -> None:
     """A 4 cm door seen from the front: its back takes the front's label; a 40 cm box's back does not."""
     import trimesh

@@ -59,7 +59,9 @@ def _slab(x0: float, x1: float, spacing: float, rng: np.random.Generator) -> tup
     return points, palette[block.astype(int)]
 
 
-def _door_scene(n_frames: int = 7, total_deg: float = 30.0):  # noqa: ANN202 - test helper
+def _door_scene(n_frames: int = 7, total_deg: float = 30.0, slide_m: float | None = None):  # noqa: ANN202
+    """The two-slab scene; the right slab turns ``total_deg`` about the hinge, or with ``slide_m`` it
+    slides that far along +x (a drawer) instead."""
     rng = np.random.default_rng(3)
     spacing = 0.025
     static_pts, static_col = _slab(-0.5, 0.0, spacing, rng)
@@ -83,6 +85,9 @@ def _door_scene(n_frames: int = 7, total_deg: float = 30.0):  # noqa: ANN202 - t
     camera = Camera(K=K, world2cam=world2cam, width=WIDTH, height=HEIGHT)
     angles = np.radians(np.linspace(0.0, total_deg, n_frames))
     gt = np.stack([revolute_transform(HINGE_AXIS, HINGE_PIVOT, a) for a in angles])
+    if slide_m is not None:
+        gt = np.tile(np.eye(4), (n_frames, 1, 1))
+        gt[:, 0, 3] = np.linspace(0.0, slide_m, n_frames)
 
     tensors = {
         k: torch.as_tensor(getattr(cloud, k), dtype=torch.float32)
@@ -1125,3 +1130,84 @@ def test_edge_search_takes_the_door_edge_when_the_fitted_hinge_is_off(door_scene
     last = len(gt) - 1
     assert point_error_m(edge.part_transforms, last) < 0.02
     assert point_error_m(fitted.part_transforms, last) > 2 * point_error_m(edge.part_transforms, last)
+
+
+@pytest.fixture(scope="module")
+def drawer_scene():  # noqa: ANN201 - fixture
+    return _door_scene(slide_m=0.12)
+
+
+def test_distinct_axes_and_slide_search_find_the_slide_the_silhouette_shows(drawer_scene) -> None:  # noqa: ANN001
+    from arthoi_bench.methods.arthoi.stage1 import CloudTensors, distinct_axes, search_slide, slide_distance
+
+    tilted = np.array([[np.cos(0.05), np.sin(0.05), 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    # Rows of the first set, then the second's more than 5° (lines: signs do not count) from all of them.
+    np.testing.assert_array_equal(distinct_axes(tilted, -np.eye(3)), tilted)  # x is 2.9° off the first
+    kept = distinct_axes(tilted, -np.eye(3), min_deg=2.0)
+    np.testing.assert_array_equal(kept, np.vstack([tilted, [[-1.0, 0.0, 0.0]]]))
+    pose = torch.eye(4, dtype=torch.float64)
+    pose[:3, 3] = torch.tensor([0.03, 0.04, 0.0])
+    assert slide_distance(pose, torch.tensor([1.0, 0.0, 0.0]), torch.zeros(3)) == pytest.approx(0.03)
+
+    sample, cloud, is_dynamic, _, _, _, gt = drawer_scene
+    t = len(gt) - 1  # slid 12 cm
+    tensors, part = CloudTensors.from_cloud(cloud), torch.as_tensor(is_dynamic)
+    config = Stage1Config(slide_range_m=0.15, slide_step_m=0.01)
+
+    def search(solved: np.ndarray, **changes: float):  # noqa: ANN202
+        return search_slide(
+            tensors, part, torch.as_tensor(solved), np.eye(3), sample.masks.object[t], None, sample.camera,
+            dataclasses.replace(config, **changes),
+        )  # fmt: skip
+
+    lagging = np.eye(4)
+    lagging[0, 3] = 0.04
+    found = search(lagging)
+    assert found.iou_best > found.iou_solved + 0.05
+    np.testing.assert_allclose(found.axis.numpy(), [1.0, 0.0, 0.0])
+    assert found.distance == pytest.approx(0.12, abs=0.005)
+    np.testing.assert_allclose(found.pose.numpy()[:3, :3], np.eye(3))  # a pure translation
+    # A turned solved pose slides from its centroid's place along each axis; the best is still the truth.
+    turned = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(10.0))
+    assert search(turned).distance == pytest.approx(0.12, abs=0.005)
+    # Out of range: the best is the coarse search's end (0.04 + 0.04) plus at most the fine ¾ step.
+    assert 0.08 <= search(lagging, slide_range_m=0.04).distance <= 0.0875 + 1e-9
+
+
+def test_a_sliding_part_whose_estimate_turns_is_put_onto_its_slide(drawer_scene) -> None:  # noqa: ANN001
+    """Frames 1–3 carry tracks of the drawer turning 5° a frame about the hinge line (as poor tracks can
+    turn a drawer's estimate), then the tracks die and the part is held. The hinge fitted to those poses
+    is searched on frames 4–6 and cannot match the slid silhouette; with ``slide_search`` a slide along
+    x does, and from then on every pose, the earlier ones too, is a pure translation along it; not for
+    an estimate turned past ``slide_max_turn_deg``."""
+    sample, cloud, is_dynamic, _, track_gaussians, _, gt = drawer_scene
+    K, world2cam = sample.camera.K, sample.camera.world2cam
+    tracks = np.full((len(gt), len(track_gaussians), 2), np.nan)
+    for t in range(4):
+        pose = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(5.0 * t))
+        world = cloud.means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
+        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
+        tracks[t] = cam[:, :2] / cam[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    config = Stage1Config(
+        min_part_tracks=6, joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True,
+        relocalise_min_gain=0.02, slide_range_m=0.15,
+    )  # fmt: skip
+    turning = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, config)
+    sliding_config = dataclasses.replace(config, slide_search=True)
+    sliding = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, sliding_config)
+    assert turning.timings["slide_from"] == -1
+    assert _errors_deg(turning.part_transforms, gt).max() > 10.0
+    # An estimate that has turned further (15° by frame 4) than slide_max_turn_deg is offered no slide.
+    gated_config = dataclasses.replace(sliding_config, slide_max_turn_deg=5.0)
+    gated = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, gated_config)
+    assert gated.timings["slide_from"] == -1
+    assert 4 <= sliding.timings["slide_from"] < len(gt)
+    poses = sliding.part_transforms
+    np.testing.assert_array_equal(poses[:, :3, :3], np.broadcast_to(np.eye(3), (len(gt), 3, 3)))
+    direction = poses[-1, :3, 3] / np.linalg.norm(poses[-1, :3, 3])
+    np.testing.assert_allclose(np.cross(poses[1:, :3, 3], direction), 0.0, atol=1e-12)  # one line
+    assert abs(direction[0]) > 0.999
+    # Frames 4 and 5 are the searched slides; at frame 6 the held pose (frame 5's) is 2 cm short, which
+    # in this 64 × 48 scene (0.6 px) gains an IoU of 0.018 only, under relocalise_min_gain.
+    np.testing.assert_allclose(poses[4:6, 0, 3], gt[4:6, 0, 3], atol=0.005)
+    assert np.linalg.norm(poses[-1, :3, 3] - gt[-1, :3, 3]) < 0.025

@@ -674,6 +674,9 @@ def region_veto(
     votes: np.ndarray,
     min_votes: int = 5,
     min_share: float = 1.0 / 3.0,
+    pixel_k: int = 0,
+    pixel_px: float = 8.0,
+    still: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], int]:
     """Take from each part's mask the surface regions whose tracks say they do not move with it.
 
@@ -683,6 +686,16 @@ def region_veto(
     taken away, never added: a region can hold a part and a coplanar strip of the body (a door in its
     frame), and the segmenter's outline is kept inside it.
 
+    With ``pixel_k`` > 0 the pixels no region decides — on a crease (region 0) or in a region with
+    fewer than ``min_votes`` votes — are decided one by one (beyond the paper): of the ``pixel_k`` voting
+    tracks nearest the pixel within ``pixel_px``, more against part k than for it take the pixel from
+    its mask. Against a pixel count only the static votes of tracks that stayed ``still``: a moving
+    track that no part's pose predicts can lie on the part itself (one that drifts over a microwave's
+    door), which a region's many votes outvote and a pixel's few nearest do not (synth-hoi kitchen
+    microwave: all 14 static votes on its door's creases came from such tracks, none from still ones).
+    A small part's mask is mostly undecided pixels (the synth-hoi metaworld drawer: 149 of its 575 mask
+    pixels on creases, the drawer's rims and the cabinet's edges around it).
+
     Args:
         part_masks: K (H, W) bool masks, one per moving part (part k + 1 is ``part_masks[k]``).
         regions: (H, W) int regions of :func:`surface_regions` (0: none).
@@ -690,28 +703,50 @@ def region_veto(
         votes: (N,) votes of :func:`rigid_track_votes`.
         min_votes: smallest vote count that decides a region.
         min_share: a region stays in part k's mask when part k has at least this share of its votes.
+        pixel_k: voting tracks that decide an undecided pixel (0: such pixels stay).
+        pixel_px: how far from a pixel its deciding tracks may lie, pixels.
+        still: (N,) bool tracks that did not move (static motion label); None: every static vote counts
+            against a pixel.
 
     Returns:
         The new masks and the number of pixels taken away.
     """
+    from scipy.spatial import cKDTree
+
     height, width = regions.shape
     pixels = np.asarray(track_pixels, dtype=np.float64).reshape(-1, 2)
+    votes = np.asarray(votes).reshape(-1)
     known = np.isfinite(pixels).all(axis=1)
     cols = np.clip(np.rint(np.nan_to_num(pixels[:, 0])).astype(np.int64), 0, width - 1)
     rows = np.clip(np.rint(np.nan_to_num(pixels[:, 1])).astype(np.int64), 0, height - 1)
     track_region = np.where(known, regions[rows, cols], 0)
+    still_tracks = np.ones(len(votes), dtype=bool) if still is None else np.asarray(still, dtype=bool)
     result, removed = [], 0
     for k, mask in enumerate(part_masks, start=1):
         mask = mask.copy()
+        undecided = mask & (regions == 0)
         for region in np.unique(regions[mask]):
             if region == 0:
                 continue
             here = track_region == region
             for_part, against = int((here & (votes == k)).sum()), int((here & (votes == 0)).sum())
-            if for_part + against >= min_votes and for_part < min_share * (for_part + against):
+            if for_part + against < min_votes:
+                undecided |= mask & (regions == region)
+            elif for_part < min_share * (for_part + against):
                 taken = mask & (regions == region)
                 removed += int(taken.sum())
                 mask &= ~taken
+        voters = np.flatnonzero(known & ((votes == k) | ((votes == 0) & still_tracks)))
+        if pixel_k > 0 and len(voters) and undecided.any():
+            at_rows, at_cols = np.nonzero(undecided)
+            at = np.column_stack([at_cols, at_rows]).astype(np.float64)
+            distance, nearest = cKDTree(pixels[voters]).query(at, k=pixel_k, distance_upper_bound=pixel_px)
+            distance, nearest = distance.reshape(len(at_rows), -1), nearest.reshape(len(at_rows), -1)
+            # (n, pixel_k) votes of the nearest tracks; −1 where fewer lie within pixel_px.
+            near = np.where(np.isfinite(distance), votes[voters][np.minimum(nearest, len(voters) - 1)], -1)
+            taken = (near == 0).sum(axis=1) > (near == k).sum(axis=1)
+            mask[at_rows[taken], at_cols[taken]] = False
+            removed += int(taken.sum())
         result.append(mask)
     return result, removed
 
@@ -1099,6 +1134,9 @@ class FlowSegmentationConfig:
         region_crease_deg: normal change of a crease between regions, degrees.
         region_min_votes: tracks a region needs before its votes count.
         region_min_share: a region stays in a part's mask with at least this share of its votes.
+        region_pixel_k: the pixels no region decides are decided by this many nearest voting tracks
+            (:func:`region_veto`'s ``pixel_k``; 0: they stay).
+        region_pixel_px: how far those tracks may lie from the pixel, pixels.
         change_veto: pixels of the segmenter's dynamic mask that never change colour through the video
             (:func:`unchanged_pixels`) are static (beyond the paper: the classical segmenter grows over
             similarly textured static surfaces).
@@ -1143,6 +1181,8 @@ class FlowSegmentationConfig:
     region_crease_deg: float = 30.0
     region_min_votes: int = 5
     region_min_share: float = 1.0 / 3.0
+    region_pixel_k: int = 0
+    region_pixel_px: float = 8.0
     change_veto: bool = True
     change_threshold: float = 8.0
     change_min_frames: int = 3
@@ -1350,7 +1390,8 @@ def segment_parts(
         regions = surface_regions(canonical.vertices, canonical.faces, camera, config.region_crease_deg)
         part_masks, n_region_vetoed = region_veto(
             list(part_masks), regions, np.where(known0[:, None], points0, np.nan), votes,
-            config.region_min_votes, config.region_min_share,
+            config.region_min_votes, config.region_min_share, config.region_pixel_k, config.region_pixel_px,
+            still=labels == STATIC,
         )  # fmt: skip
         dynamic_mask = np.any(part_masks, axis=0)
     n_vetoed = 0

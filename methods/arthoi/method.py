@@ -144,6 +144,14 @@ class StageOptions:
             "tracks do not move rigidly with it (beyond the paper)"
         },
     )
+    region_pixel_k: int = field(
+        default=5,
+        metadata={
+            "help": "segmentation: with region_veto, each mask pixel on a crease or in a face with too few "
+            "tracks leaves the part's mask when more of its this-many nearest voting tracks (within 8 px) "
+            "say static than say the part (0: such pixels stay; beyond the paper)"
+        },
+    )
     fill_through: bool = field(
         default=True,
         metadata={
@@ -243,6 +251,28 @@ class ArthoiConfig(StageOptions):
         default=1.0,
         metadata={
             "help": "Stage I: hinge_edge_search's box spans these percentiles of the part's points, per end"
+        },
+    )
+    slide_search: bool = field(
+        default=True,
+        metadata={
+            "help": "Stage I: the hinge search also tries slides of the part along its box axes "
+            "(±slide_range_m); once a slide's silhouette IoU beats the hinges' by relocalise_min_gain, the "
+            "part slides from then on (its poses so far put onto that slide, later ones solved for "
+            "translation and put onto it; beyond the paper)"
+        },
+    )
+    slide_range_m: float = field(
+        default=0.15, metadata={"help": "Stage I: the slide search covers this many metres either side"}
+    )
+    slide_step_m: float = field(
+        default=0.02, metadata={"help": "Stage I: coarse step of the slide search (then a quarter), metres"}
+    )
+    slide_max_turn_deg: float = field(
+        default=30.0,
+        metadata={
+            "help": "Stage I: a part whose solved pose has turned further about its hinge is not offered the "
+            "slide (the hinge search's own reach, relocalise_range_deg)"
         },
     )
     hinge_relocalise: bool = field(
@@ -783,7 +813,8 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         sample,
         config=FlowSegmentationConfig(
             occluder_aware=config.occluder_aware, occluder_margin_px=config.occluder_margin_px,
-            region_veto=config.region_veto, fill_through=config.fill_through,
+            region_veto=config.region_veto, region_pixel_k=config.region_pixel_k,
+            fill_through=config.fill_through,
         ),
     )
     timings["segmentation"] = time.perf_counter() - tic
@@ -849,9 +880,11 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
     timings["stage1"] = time.perf_counter() - tic
     diagnostics["stage1_loss_curves"] = summed_loss_curves(stage1)
     diagnostics["stage1_iterations"] = np.sum([np.asarray(r.timings["iterations"]) for r in stage1], axis=0)
-    # Per moving part: frames whose pose the hinge search replaced, and where the hinge became a box edge.
+    # Per moving part: frames whose pose the hinge (or slide) search replaced, where the hinge became a box
+    # edge and where the part began to slide.
     diagnostics["stage1_relocalised"] = np.stack([np.asarray(r.timings["relocalised"]) for r in stage1])
     diagnostics["stage1_edge_hinge_from"] = np.array([r.timings["edge_hinge_from"] for r in stage1])
+    diagnostics["stage1_slide_from"] = np.array([r.timings["slide_from"] for r in stage1])
 
     moving = [r.part_transforms for r in stage1]
     transforms = np.stack([np.broadcast_to(np.eye(4), moving[0].shape), *moving])
@@ -873,7 +906,8 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         f"dynamic Gaussians, {len(pairs)} binding pairs, {binding.n_bound}/{binding.n_tracked} bound "
         f"tracks, joint(s) {joint_names}, stage I {timings['stage1']:.1f} s; hinge search taken on "
         f"{diagnostics['stage1_relocalised'].sum(axis=1).tolist()} frame(s) per part, box-edge hinge from "
-        f"frame {diagnostics['stage1_edge_hinge_from'].tolist()} (−1: never)"
+        f"frame {diagnostics['stage1_edge_hinge_from'].tolist()}, sliding from frame "
+        f"{diagnostics['stage1_slide_from'].tolist()} (−1: never)"
     )
     timings["total"] = time.perf_counter() - start
     return HOIResult(

@@ -94,6 +94,18 @@ Beyond the paper (tested on a scene with a known answer):
   hinge finds wrong angles. The silhouette decides, because a segmentation that takes in more than
   the panel gives a box whose edges are no hinge either (always using the edge broke two synth-artic
   samples).
+- **Slides** (``slide_search``; off here, on in the ``arthoi`` method): on the frames the hinge search
+  runs, and while the solved pose has turned at most ``slide_max_turn_deg`` about the part's hinge, pure
+  translations of the part along its box axes and the whole object's (:func:`distinct_axes`) are
+  searched too (:func:`search_slide`, ``±slide_range_m`` about the solved pose's slide coordinate);
+  once the best slide's IoU beats the best hinge pose's and the solved pose's by ``relocalise_min_gain``
+  (scored in one box) and the frame-0 tracks do not veto it, the part slides: its poses so far are put
+  onto that slide (:func:`slide_distance`), later frames are solved for translation only and put onto
+  it, and the slide alone is searched where the hinge was. The hinge prior applies to any part that
+  turns: a drawer whose estimate turns (tracks on a small front seen from the side) gets a hinge and
+  searches along it, and nothing offered it the right motion. The turn bound: a microwave 45° into its
+  opening, whose turn no single frame's silhouette tells from a slide (a slide won one frame), is
+  committed to turning.
 - **Measured and left off** (docs/arthoi.md, synth-hoi): ``relocalise_part_pixels`` (the hinge search
   scores only pixels the rest of the object does not cover), ``hinge_project_deg`` (solved poses replaced
   by the rotation about the fitted hinge by their twist) and ``translation_only`` (the rotation frozen at
@@ -131,7 +143,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -263,6 +275,26 @@ class Stage1Config:
         default=1.0,
         metadata={"help": "hinge_edge_search's box spans these percentiles of the part's points, per end"},
     )
+    slide_search: bool = field(
+        default=False,
+        metadata={
+            "help": "with hinge_relocalise: the hinge search also tries slides of the part along its box "
+            "axes; once a slide's silhouette beats the hinges' by relocalise_min_gain, the part slides from "
+            "then on: its poses so far are put onto that slide, later ones are solved for translation and "
+            "put onto it, and the slide is searched where the hinge was (beyond the paper)"
+        },
+    )
+    slide_range_m: float = field(
+        default=0.15,
+        metadata={"help": "the slide search covers this many metres either side of the solved pose's slide"},
+    )
+    slide_step_m: float = field(
+        default=0.02, metadata={"help": "coarse step of the slide search (then a quarter of it), metres"}
+    )
+    slide_max_turn_deg: float = field(
+        default=30.0,
+        metadata={"help": "a part whose solved pose has turned further about its hinge is offered no slide"},
+    )
     hinge_relocalise: bool = field(
         default=False,
         metadata={
@@ -373,7 +405,8 @@ class Stage1Result:
             ``hinge_relocalise``), ``relocalise_vetoed`` (T,) bool: searched poses the frame-0 tracks
             refused; ``hinge_projected`` (T,) bool: poses put onto the hinge (``hinge_project_deg``);
             ``edge_hinge_from``: the frame from which the part's hinge is a box edge (−1: never;
-            ``hinge_edge_search``).
+            ``hinge_edge_search``); ``slide_from``: the frame from which the part slides (−1: never;
+            ``slide_search``), its poses then all pure translations along one direction.
     """
 
     part_transforms: np.ndarray
@@ -665,6 +698,19 @@ def edge_hinge(
     return directions[best] * sign, through[best].copy()
 
 
+def distinct_axes(first: np.ndarray, second: np.ndarray, min_deg: float = 5.0) -> np.ndarray:
+    """(A, 3) the rows of ``first``, then those of ``second`` more than ``min_deg`` from every row kept.
+
+    Directions are lines: a row and its negative are the same axis.
+    """
+    kept = [row for row in np.asarray(first, dtype=np.float64)]
+    limit = np.cos(np.radians(min_deg))
+    for row in np.asarray(second, dtype=np.float64):
+        if all(abs(float(row @ other)) < limit for other in kept):
+            kept.append(row)
+    return np.stack(kept)
+
+
 def snap_axis(axis: np.ndarray, directions: np.ndarray, max_deg: float) -> np.ndarray | None:
     """The row of ``directions`` (signed like ``axis``) within ``max_deg`` degrees of ``axis``, or None."""
     cosines = directions @ axis
@@ -880,6 +926,96 @@ def relocalise_on_hinge(
     taken = best_score >= iou_solved + config.relocalise_min_gain
     pose = hinge_pose(prior, best_angle) if taken else solved
     return Relocalisation(pose, taken, iou_solved, best_score, math.degrees(best_angle))
+
+
+def slide_pose(axis: Tensor, distance: float) -> Tensor:
+    """(4, 4) float64 translation by ``distance`` metres along the unit ``axis`` (canonical → world)."""
+    return _translation(axis.to(torch.float64) * float(distance))
+
+
+def slide_distance(pose: Tensor, axis: Tensor, centroid: Tensor) -> float:
+    """How far ``pose`` moves ``centroid`` along the unit ``axis``, metres (the pose's slide coordinate)."""
+    pose, centroid = pose.to(torch.float64), centroid.to(torch.float64)
+    moved = pose[:3, :3] @ centroid + pose[:3, 3] - centroid
+    return float(moved @ axis.to(torch.float64))
+
+
+@dataclass(frozen=True)
+class SlideSearch:
+    """Outcome of :func:`search_slide` for one part and frame.
+
+    Attributes:
+        pose: (4, 4) float64 the best slide (a pure translation, canonical → world).
+        axis: (3,) float64 its unit direction (one of the searched axes, signed so ``distance`` ≥ 0).
+        distance: its length, metres.
+        iou_solved: silhouette IoU of the solved pose in the search's box.
+        iou_best: the best slide's IoU in that box.
+    """
+
+    pose: Tensor
+    axis: Tensor
+    distance: float
+    iou_solved: float
+    iou_best: float
+
+
+def search_slide(
+    cloud: CloudTensors,
+    is_part: Tensor,
+    solved: Tensor,
+    axes: np.ndarray,
+    target_mask: np.ndarray,
+    occluder_mask: np.ndarray | None,
+    camera: Camera,
+    config: Stage1Config,
+) -> SlideSearch:
+    """Search slides of a part along given axes for the silhouette that best matches the observed mask.
+
+    Beyond the paper; the prismatic counterpart of :func:`relocalise_on_hinge`. A drawer's pose has no
+    rotation, and its 6-DoF estimate can turn the part where a turn grows the silhouette as the slide
+    does (the synth-hoi metaworld drawer: 37°). For each axis ``a``, the translations ``d · a`` with
+    ``d`` within ``±slide_range_m`` of the solved pose's slide coordinate (how far it moves the part's
+    centroid along ``a``) in ``slide_step_m`` steps (then a quarter step around the best) are rendered
+    (alpha only, no gradient) and scored like the hinge search: IoU of the thresholded alpha with the
+    observed mask where no occluder is, in one box holding the part at every candidate.
+
+    Args:
+        cloud: canonical Gaussians with the other moving parts where they are at this frame.
+        is_part: (N,) bool Gaussians of the part (at least one).
+        solved: (4, 4) float64 the part's solved pose at this frame (canonical → world).
+        axes: (A, 3) unit directions to slide along (world at frame 0), e.g. the part's box axes.
+        target_mask: (H, W) bool observed object mask.
+        occluder_mask: (H, W) bool pixels covered by an occluder (the human), or None.
+        camera: the fixed camera.
+        config: ``slide_range_m``, ``slide_step_m``, ``crop_margin_px``, ``backend``,
+            ``relocalise_part_pixels``.
+    """
+    solved = solved.to(torch.float64)
+    directions = torch.as_tensor(np.asarray(axes, dtype=np.float64).reshape(-1, 3))
+    centroid = cloud.means.to(torch.float64)[is_part.to(torch.bool)].mean(dim=0)
+    n_steps = max(1, int(round(config.slide_range_m / config.slide_step_m)))
+    offsets = config.slide_step_m * np.arange(-n_steps, n_steps + 1)
+    starts = [slide_distance(solved, axis, centroid) for axis in directions]
+    extremes = [solved] + [
+        slide_pose(axis, start + end)
+        for axis, start in zip(directions, starts, strict=True)
+        for end in offsets[[0, -1]]
+    ]
+    iou = silhouette_scorer(cloud, is_part, extremes, target_mask, occluder_mask, camera, config)
+    best_axis, best_distance, best_score = 0, starts[0], -1.0
+    for index, (axis, start) in enumerate(zip(directions, starts, strict=True)):
+        for distance in start + offsets:
+            score = iou(slide_pose(axis, float(distance)))
+            if score > best_score:
+                best_axis, best_distance, best_score = index, float(distance), score
+    axis = directions[best_axis]
+    for distance in best_distance + (config.slide_step_m / 4) * np.array([-3, -2, -1, 1, 2, 3]):
+        score = iou(slide_pose(axis, float(distance)))
+        if score > best_score:
+            best_distance, best_score = float(distance), score
+    if best_distance < 0:
+        axis, best_distance = -axis, -best_distance
+    return SlideSearch(slide_pose(axis, best_distance), axis.clone(), best_distance, iou(solved), best_score)
 
 
 # ------------------------------------------------------------------------------------------ cameras
@@ -1497,8 +1633,19 @@ def run_stage1_parts(
     edge_search = joint_prior and config.hinge_relocalise and config.hinge_edge_search
     on_edge = np.zeros(n_parts, dtype=bool)  # the part's hinge is a box edge (the search's verdict)
     edge_hinge_from = np.full(n_parts, -1, dtype=np.int64)
-    if joint_prior and (config.hinge_snap_deg > 0 or edge_search):
+    slide_search = joint_prior and config.hinge_relocalise and config.slide_search
+    slides: list[Tensor | None] = [None] * n_parts  # the part's slide direction, once it slides
+    slide_from = np.full(n_parts, -1, dtype=np.int64)
+    centroids = [tensors.means[masks[k]].to(torch.float64).mean(dim=0) for k in range(n_parts)]
+    sliding_config = replace(config, translation_only=True)
+    if joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search):
         edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
+    slide_axes: list[np.ndarray | None] = [None] * n_parts
+    if slide_search:
+        # A drawer slides along its own box's axes, which a part's stray points can turn (the metaworld
+        # drawer's by 40°), and along the body's: both, the body's where they differ.
+        body_axes = box_axes(tensors.means.numpy())
+        slide_axes = [distinct_axes(edges[k], body_axes) for k in range(n_parts)]
     if edge_search:
         lines = [
             box_edge_lines(tensors.means[masks[k]].numpy(), edges[k], config.hinge_edge_trim_percent)
@@ -1546,11 +1693,14 @@ def run_stage1_parts(
                 pose, history = optimise_frame(
                     t, view, masks[k], sample.video[t], sample.masks.object[t],
                     frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1], previous(k), sample.camera,
-                    config, track_weights, gains[k], None if occluders is None else occluders[t], hinges[k],
+                    config if slides[k] is None else sliding_config, track_weights, gains[k],
+                    None if occluders is None else occluders[t], hinges[k],
                 )  # fmt: skip
                 current[k] = pose
                 curves[k, t, : len(history)] = history
                 iterations[k, t] = len(history)
+            if slides[k] is not None:  # a sliding part: the solved pose put onto its slide
+                current[k] = slide_pose(slides[k], slide_distance(current[k], slides[k], centroids[k]))
             velocity_known[k] = True
             frame0_share, frame0_tracks = 0.0, None  # only the hinge search reads them
             if watch_frame0:
@@ -1564,7 +1714,17 @@ def run_stage1_parts(
                 targets = tracks[t][:n_frame0_tracks][keep]
                 frame0_tracks = (idx[keep], weights[keep] / total[keep, None], targets)
             searching = held[k, t] or frame0_share < config.relocalise_track_share
-            if config.hinge_relocalise and hinges[k] is not None and searching:
+            found: Relocalisation | None = None
+            if config.hinge_relocalise and slides[k] is not None and searching:
+                slid = search_slide(
+                    view, masks[k], current[k], slides[k][None].numpy(), sample.masks.object[t],
+                    None if occluders is None else occluders[t], sample.camera, config,
+                )  # fmt: skip
+                taken = slid.iou_best >= slid.iou_solved + config.relocalise_min_gain
+                found = Relocalisation(
+                    slid.pose if taken else current[k], taken, slid.iou_solved, slid.iou_best, float("nan")
+                )
+            elif config.hinge_relocalise and hinges[k] is not None and searching:
                 found = relocalise_on_hinge(
                     view, masks[k], current[k], hinges[k], sample.masks.object[t],
                     None if occluders is None else occluders[t], sample.camera, config,
@@ -1587,6 +1747,28 @@ def run_stage1_parts(
                     if along_edge.iou_best >= found.iou_best + config.relocalise_min_gain:
                         on_edge[k], edge_hinge_from[k] = True, t
                         hinges[k], found = edge_prior, along_edge
+                # A part that has turned further than the hinge search reaches from a pose is committed
+                # to turning: going onto a slide would move its history by more than any search moves a
+                # pose (synth-hoi proc microwave: a slide won frame 63 alone, 45° into the opening).
+                turned = float(twist_angle(current[k][:3, :3].to(torch.float64), hinges[k].axis))
+                if slide_search and abs(math.degrees(turned)) <= config.slide_max_turn_deg:
+                    # Slides along the part's box axes, against the best hinge pose in one box (each
+                    # search's own box holds only its own candidates): a part whose best slide is
+                    # clearly better than its best turn slides.
+                    slid = search_slide(
+                        view, masks[k], current[k], slide_axes[k], sample.masks.object[t],
+                        None if occluders is None else occluders[t], sample.camera, config,
+                    )  # fmt: skip
+                    best_turn = hinge_pose(hinges[k], math.radians(found.angle_deg))
+                    iou = silhouette_scorer(
+                        view, masks[k], [current[k], best_turn, slid.pose], sample.masks.object[t],
+                        None if occluders is None else occluders[t], sample.camera, config,
+                    )  # fmt: skip
+                    turn_score, slide_score = max(iou(current[k]), iou(best_turn)), iou(slid.pose)
+                    if slide_score >= turn_score + config.relocalise_min_gain:
+                        found = Relocalisation(slid.pose, True, turn_score, slide_score, float("nan"))
+                        slides[k] = slid.axis
+            if found is not None:
                 search_iou[k, t] = found.iou_solved, found.iou_best
                 n_check = 0 if frame0_tracks is None else len(frame0_tracks[0])
                 if found.taken and n_check >= config.relocalise_check_tracks:
@@ -1594,6 +1776,15 @@ def run_stage1_parts(
                     # further off than the culling's distance is the silhouette misleading, not them.
                     offset = _track_offsets(found.pose, tensors.means, frame0_tracks, sample.camera)
                     vetoed[k, t] = float(np.median(offset)) > config.relocalise_track_px
+                if slides[k] is not None and slide_from[k] < 0:
+                    if vetoed[k, t]:  # the frame-0 tracks refuse the slide: the part keeps turning
+                        slides[k] = None
+                    else:  # it slides from now on, and so it did: its poses so far go onto the slide
+                        slide_from[k], hinges[k] = t, None
+                        poses[k] = [
+                            slide_pose(slides[k], slide_distance(pose, slides[k], centroids[k]))
+                            for pose in poses[k]
+                        ]
                 if found.taken and not vetoed[k, t]:
                     current[k] = found.pose
                     relocalised[k, t] = True
@@ -1608,7 +1799,7 @@ def run_stage1_parts(
                 gain_history[k, t] = gains[k].numpy()
         for k in range(n_parts):
             poses[k].append(current[k])
-            if joint_prior:
+            if joint_prior and slides[k] is None:
                 hinges[k] = fit_hinge_prior(
                     torch.stack(poses[k]), tensors.means[masks[k]], config, edge_directions=edges[k],
                     edge_lines=lines[k] if on_edge[k] else None,
@@ -1629,7 +1820,7 @@ def run_stage1_parts(
              "colour_gain": gain_history[k], "joint_prior_from": int(joint_prior_from[k]),
              "held": held[k], "relocalised": relocalised[k], "search_iou": search_iou[k],
              "relocalise_vetoed": vetoed[k], "hinge_projected": projected[k],
-             "edge_hinge_from": int(edge_hinge_from[k])},
+             "edge_hinge_from": int(edge_hinge_from[k]), "slide_from": int(slide_from[k])},
         )  # fmt: skip
         for k in range(n_parts)
     ]
