@@ -254,7 +254,7 @@ class ArthoiConfig(StageOptions):
         },
     )
     slide_search: bool = field(
-        default=True,
+        default=False,
         metadata={
             "help": "Stage I: the hinge search also tries slides of the part along its box axes "
             "(±slide_range_m); once a slide's silhouette IoU beats the hinges' by relocalise_min_gain, the "

@@ -94,10 +94,11 @@ Beyond the paper (tested on a scene with a known answer):
   hinge finds wrong angles. The silhouette decides, because a segmentation that takes in more than
   the panel gives a box whose edges are no hinge either (always using the edge broke two synth-artic
   samples).
-- **Slides** (``slide_search``; off here, on in the ``arthoi`` method): on the frames the hinge search
-  runs, and while the solved pose has turned at most ``slide_max_turn_deg`` about the part's hinge, pure
-  translations of the part along its box axes and the whole object's (:func:`distinct_axes`) are
-  searched too (:func:`search_slide`, ``±slide_range_m`` about the solved pose's slide coordinate);
+- **Slides** (``slide_search``; off here and in the ``arthoi`` method: measured, docs/arthoi.md): on the
+  frames the hinge search runs, and while the solved pose has turned at most ``slide_max_turn_deg``
+  about the part's hinge, pure translations of the part along its box axes and the whole object's
+  (:func:`distinct_axes`) are searched too (:func:`search_slide`, ``±slide_range_m`` about the solved
+  pose's slide coordinate);
   once the best slide's IoU beats the best hinge pose's and the solved pose's by ``relocalise_min_gain``
   (scored in one box) and the frame-0 tracks do not veto it, the part slides: its poses so far are put
   onto that slide (:func:`slide_distance`), later frames are solved for translation only and put onto
@@ -105,7 +106,8 @@ Beyond the paper (tested on a scene with a known answer):
   turns: a drawer whose estimate turns (tracks on a small front seen from the side) gets a hinge and
   searches along it, and nothing offered it the right motion. The turn bound: a microwave 45° into its
   opening, whose turn no single frame's silhouette tells from a slide (a slide won one frame), is
-  committed to turning.
+  committed to turning. Left off because one frame's silhouette decides: on synth-hoi it made the
+  metaworld drawer slide at one method seed of three and a microwave slide at another.
 - **Measured and left off** (docs/arthoi.md, synth-hoi): ``relocalise_part_pixels`` (the hinge search
   scores only pixels the rest of the object does not cover), ``hinge_project_deg`` (solved poses replaced
   by the rotation about the fitted hinge by their twist) and ``translation_only`` (the rotation frozen at
