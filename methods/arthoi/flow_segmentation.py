@@ -9,7 +9,8 @@ The chain, one function per stage, each usable on its own:
 5. :func:`render_canonical` — the canonical object rendered alone (no human occluding it).
    Then the *region veto* (beyond the paper): :func:`surface_regions` cuts the render into smooth
    faces, :func:`rigid_track_votes` asks each track which part its motion fits, and
-   :func:`region_veto` takes from a part's mask the faces whose tracks do not move with it.
+   :func:`region_veto` takes from a part's mask the faces whose tracks do not move with it (and, with
+   ``region_pixel_k``, each pixel no face decides when its nearest still tracks say static).
 6. :func:`backproject_mask` — splatting-style influence of mask pixels on Gaussians → scores s_d, s_s.
 7. :func:`refine_connectivity` — largest kNN-connected component of each set, the rest reassigned.
 8. :func:`binding_pairs` — quasi-static dynamic Gaussians bound to their nearest static Gaussian.
