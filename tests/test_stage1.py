@@ -133,6 +133,19 @@ def _door_scene(n_frames: int = 7, total_deg: float = 30.0, slide_m: float | Non
     return sample, cloud, is_dynamic, np.stack(tracks), track_gaussians, pairs, gt
 
 
+def _turning_tracks(sample, cloud, track_gaussians, n_frames: int, pivot: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    """(T, M, 2) tracks of the Gaussians turning 5° a frame about a vertical line through ``pivot`` on
+    frames 0–3, NaN (lost) from frame 4 on."""
+    K, world2cam = sample.camera.K, sample.camera.world2cam
+    tracks = np.full((n_frames, len(track_gaussians), 2), np.nan)
+    for t in range(4):
+        pose = revolute_transform(HINGE_AXIS, pivot, np.radians(5.0 * t))
+        world = cloud.means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
+        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
+        tracks[t] = cam[:, :2] / cam[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    return tracks
+
+
 def _errors_deg(transforms: np.ndarray, gt: np.ndarray) -> np.ndarray:
     return np.degrees(geodesic_angle(transforms[:, :3, :3], gt[:, :3, :3]))
 
@@ -1102,14 +1115,7 @@ def test_edge_search_takes_the_door_edge_when_the_fitted_hinge_is_off(door_scene
     the search along it cannot match the silhouette, the one along the door's box edge (2 cm off the
     true hinge, the box being trimmed) can, and with ``hinge_edge_search`` that edge becomes the hinge."""
     sample, cloud, is_dynamic, _, track_gaussians, _, gt = door_scene
-    inside = HINGE_PIVOT + [0.2, 0.0, 0.0]
-    K, world2cam = sample.camera.K, sample.camera.world2cam
-    tracks = np.full((len(gt), len(track_gaussians), 2), np.nan)
-    for t in range(4):
-        pose = revolute_transform(HINGE_AXIS, inside, np.radians(5.0 * t))
-        world = cloud.means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
-        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
-        tracks[t] = cam[:, :2] / cam[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    tracks = _turning_tracks(sample, cloud, track_gaussians, len(gt), HINGE_PIVOT + [0.2, 0.0, 0.0])
     config = Stage1Config(
         min_part_tracks=6, joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True,
         relocalise_min_gain=0.02,
@@ -1181,13 +1187,7 @@ def test_a_sliding_part_whose_estimate_turns_is_put_onto_its_slide(drawer_scene)
     x does, and from then on every pose, the earlier ones too, is a pure translation along it; not for
     an estimate turned past ``slide_max_turn_deg``."""
     sample, cloud, is_dynamic, _, track_gaussians, _, gt = drawer_scene
-    K, world2cam = sample.camera.K, sample.camera.world2cam
-    tracks = np.full((len(gt), len(track_gaussians), 2), np.nan)
-    for t in range(4):
-        pose = revolute_transform(HINGE_AXIS, HINGE_PIVOT, np.radians(5.0 * t))
-        world = cloud.means[track_gaussians] @ pose[:3, :3].T + pose[:3, 3]
-        cam = world @ world2cam[:3, :3].T + world2cam[:3, 3]
-        tracks[t] = cam[:, :2] / cam[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    tracks = _turning_tracks(sample, cloud, track_gaussians, len(gt), HINGE_PIVOT)
     config = Stage1Config(
         min_part_tracks=6, joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True,
         relocalise_min_gain=0.02, slide_range_m=0.15,

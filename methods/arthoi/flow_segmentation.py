@@ -712,8 +712,6 @@ def region_veto(
     Returns:
         The new masks and the number of pixels taken away.
     """
-    from scipy.spatial import cKDTree
-
     height, width = regions.shape
     pixels = np.asarray(track_pixels, dtype=np.float64).reshape(-1, 2)
     votes = np.asarray(votes).reshape(-1)
@@ -737,8 +735,10 @@ def region_veto(
                 taken = mask & (regions == region)
                 removed += int(taken.sum())
                 mask &= ~taken
-        voters = np.flatnonzero(known & ((votes == k) | ((votes == 0) & still_tracks)))
-        if pixel_k > 0 and len(voters) and undecided.any():
+        voters = np.flatnonzero(known & ((votes == k) | ((votes == 0) & still_tracks))) if pixel_k > 0 else []
+        if len(voters) and undecided.any():
+            from scipy.spatial import cKDTree
+
             at_rows, at_cols = np.nonzero(undecided)
             at = np.column_stack([at_cols, at_rows]).astype(np.float64)
             distance, nearest = cKDTree(pixels[voters]).query(at, k=pixel_k, distance_upper_bound=pixel_px)

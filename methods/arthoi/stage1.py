@@ -942,6 +942,11 @@ def slide_distance(pose: Tensor, axis: Tensor, centroid: Tensor) -> float:
     return float(moved @ axis.to(torch.float64))
 
 
+def onto_slide(pose: Tensor, axis: Tensor, centroid: Tensor) -> Tensor:
+    """(4, 4) float64 the slide along ``axis`` that moves ``centroid`` as far along it as ``pose`` does."""
+    return slide_pose(axis, slide_distance(pose, axis, centroid))
+
+
 @dataclass(frozen=True)
 class SlideSearch:
     """Outcome of :func:`search_slide` for one part and frame.
@@ -1670,6 +1675,7 @@ def run_stage1_parts(
         tic = time.perf_counter()
         current = [warm_start(poses[k][-1], previous(k)) for k in range(n_parts)]
         frame_tracks = None if tracks is None else tracks[t]
+        mask_t, occluder_t = sample.masks.object[t], None if occluders is None else occluders[t]
         frame_gaussians = track_gaussians
         if anchor is not None and tracks is not None and track_gaussians is not None:
             extra = anchor(t, torch.stack(current).numpy())
@@ -1693,16 +1699,16 @@ def run_stage1_parts(
                 current[k] = poses[k][-1].clone()
             else:
                 pose, history = optimise_frame(
-                    t, view, masks[k], sample.video[t], sample.masks.object[t],
+                    t, view, masks[k], sample.video[t], mask_t,
                     frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1], previous(k), sample.camera,
-                    config if slides[k] is None else sliding_config, track_weights, gains[k],
-                    None if occluders is None else occluders[t], hinges[k],
+                    config if slides[k] is None else sliding_config, track_weights, gains[k], occluder_t,
+                    hinges[k],
                 )  # fmt: skip
                 current[k] = pose
                 curves[k, t, : len(history)] = history
                 iterations[k, t] = len(history)
             if slides[k] is not None:  # a sliding part: the solved pose put onto its slide
-                current[k] = slide_pose(slides[k], slide_distance(current[k], slides[k], centroids[k]))
+                current[k] = onto_slide(current[k], slides[k], centroids[k])
             velocity_known[k] = True
             frame0_share, frame0_tracks = 0.0, None  # only the hinge search reads them
             if watch_frame0:
@@ -1719,8 +1725,8 @@ def run_stage1_parts(
             found: Relocalisation | None = None
             if config.hinge_relocalise and slides[k] is not None and searching:
                 slid = search_slide(
-                    view, masks[k], current[k], slides[k][None].numpy(), sample.masks.object[t],
-                    None if occluders is None else occluders[t], sample.camera, config,
+                    view, masks[k], current[k], slides[k][None].numpy(), mask_t, occluder_t,
+                    sample.camera, config,
                 )  # fmt: skip
                 taken = slid.iou_best >= slid.iou_solved + config.relocalise_min_gain
                 found = Relocalisation(
@@ -1728,8 +1734,7 @@ def run_stage1_parts(
                 )
             elif config.hinge_relocalise and hinges[k] is not None and searching:
                 found = relocalise_on_hinge(
-                    view, masks[k], current[k], hinges[k], sample.masks.object[t],
-                    None if occluders is None else occluders[t], sample.camera, config,
+                    view, masks[k], current[k], hinges[k], mask_t, occluder_t, sample.camera, config,
                 )  # fmt: skip
                 if edge_search and not on_edge[k]:
                     # The same search along the box edge the poses so far turn about most nearly: where
@@ -1743,8 +1748,7 @@ def run_stage1_parts(
                         fitted.points,
                     )
                     along_edge = relocalise_on_hinge(
-                        view, masks[k], current[k], edge_prior, sample.masks.object[t],
-                        None if occluders is None else occluders[t], sample.camera, config,
+                        view, masks[k], current[k], edge_prior, mask_t, occluder_t, sample.camera, config,
                     )  # fmt: skip
                     if along_edge.iou_best >= found.iou_best + config.relocalise_min_gain:
                         on_edge[k], edge_hinge_from[k] = True, t
@@ -1758,13 +1762,12 @@ def run_stage1_parts(
                     # search's own box holds only its own candidates): a part whose best slide is
                     # clearly better than its best turn slides.
                     slid = search_slide(
-                        view, masks[k], current[k], slide_axes[k], sample.masks.object[t],
-                        None if occluders is None else occluders[t], sample.camera, config,
+                        view, masks[k], current[k], slide_axes[k], mask_t, occluder_t, sample.camera, config,
                     )  # fmt: skip
                     best_turn = hinge_pose(hinges[k], math.radians(found.angle_deg))
                     iou = silhouette_scorer(
-                        view, masks[k], [current[k], best_turn, slid.pose], sample.masks.object[t],
-                        None if occluders is None else occluders[t], sample.camera, config,
+                        view, masks[k], [current[k], best_turn, slid.pose], mask_t, occluder_t,
+                        sample.camera, config,
                     )  # fmt: skip
                     turn_score, slide_score = max(iou(current[k]), iou(best_turn)), iou(slid.pose)
                     if slide_score >= turn_score + config.relocalise_min_gain:
@@ -1783,10 +1786,7 @@ def run_stage1_parts(
                         slides[k] = None
                     else:  # it slides from now on, and so it did: its poses so far go onto the slide
                         slide_from[k], hinges[k] = t, None
-                        poses[k] = [
-                            slide_pose(slides[k], slide_distance(pose, slides[k], centroids[k]))
-                            for pose in poses[k]
-                        ]
+                        poses[k] = [onto_slide(pose, slides[k], centroids[k]) for pose in poses[k]]
                 if found.taken and not vetoed[k, t]:
                     current[k] = found.pose
                     relocalised[k, t] = True
