@@ -350,6 +350,38 @@ def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:
         assert np.linalg.norm(surface - target, axis=1).min() < 0.011  # on the door, 1 cm toward the camera
 
 
+def test_derive_contact_targets_drops_a_hand_far_in_front_of_its_target() -> None:
+    """Two hands on one viewing ray over the door: the one 0.65 m in front of it goes with ``max_lift_m``."""
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    n_frames, height, width = 5, 96, 128
+    transforms = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.2, 0.0, 1.0]), a)
+                           for a in np.radians([0.0, 2.0, 4.0, 6.0, 8.0])])[None]  # fmt: skip
+    xs = np.linspace(-0.2, 0.2, 41)
+    gx, gy = np.meshgrid(xs, xs)
+    door = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.0)])
+    joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))
+    joints[:, 3] = [0.05, 0.0, 0.95]  # 5 cm in front of the door
+    joints[:, 4] = joints[:, 3] * (0.3 / 0.95)  # the same pixel, 0.65 m nearer the camera
+    silhouette = np.zeros((n_frames, height, width), bool)
+    silhouette[:, 20:76, 40:88] = True
+    human = np.zeros_like(silhouette)
+    human[:, 40:60, 60:80] = True
+
+    def dynamic(t: int) -> np.ndarray:
+        T = transforms[0, t]
+        return door @ T[:3, :3].T + T[:3, 3]
+
+    hands = np.array([3, 4])
+    args = (joints, human, silhouette & ~human, silhouette, dynamic, transforms, K, np.eye(4), hands)
+    every = derive_contact_targets(*args)
+    assert set(every.joints.tolist()) == {3, 4} and len(every.frames) == 2 * n_frames
+    gated = derive_contact_targets(*args, max_lift_m=0.3)
+    assert gated.joints.tolist() == [3] * n_frames and gated.frames.tolist() == list(range(n_frames))
+    np.testing.assert_allclose(gated.targets, every.targets[every.joints == 3])
+    assert np.linalg.norm(gated.targets - joints[:, 3], axis=1).max() < 0.3
+
+
 def test_posed_surface_moves_points_and_normals_with_their_part() -> None:
     """Part 1 turned 90° about z through the origin in frame 1: its point and normal turn, the base's stay."""
     from types import SimpleNamespace

@@ -282,8 +282,13 @@ def human_contact_targets(
     part_of_gaussian: np.ndarray,
     part_transforms: np.ndarray,
     backend: str = "auto",
+    max_lift_m: float = 0.0,
 ) -> ContactTargets:
-    """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I)."""
+    """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I).
+
+    ``max_lift_m``: largest distance from a prior joint to its target, metres (≤ 0: no limit;
+    :func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`).
+    """
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
 
     part = np.asarray(part_of_gaussian, dtype=np.int64)
@@ -292,6 +297,7 @@ def human_contact_targets(
     return derive_contact_targets(
         setup.prior_joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
         np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
+        max_lift_m=max_lift_m,
     )  # fmt: skip
 
 
@@ -363,7 +369,9 @@ def run_human_stage(
     setup = prepare_human(sample, part_of_gaussian, config, rng, human_gaussians, collision_points, backend)
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
-    targets = human_contact_targets(sample, setup, cloud, part, transforms, backend)
+    targets = human_contact_targets(
+        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m
+    )
     collision = normals = surface = surface_normals = collider = None
     if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used
         collider = object_collider(sample, cloud, part, transforms, point_labels, config.seed)

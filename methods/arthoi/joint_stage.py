@@ -237,7 +237,9 @@ def run_joint_stage(
     history: list[float] = []
     for iteration in ctx.track(range(config.joint_iterations), "arthoi joint stage"):
         if human is not None and iteration % config.joint_target_every == 0:
-            targets = human_contact_targets(sample, human, cloud, part, current_transforms(), config.backend)
+            targets = human_contact_targets(
+                sample, human, cloud, part, current_transforms(), config.backend, config.contact_max_lift_m
+            )
             problem = Stage2Problem(
                 body=human.body, prior=sample.pose_prior.params, root_names=human.root_names, targets=targets,
                 foot_vertices=human.feet, foot_contacts=human.foot_contacts, hand_vertices=human.hands,

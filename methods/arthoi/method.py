@@ -328,7 +328,18 @@ class ArthoiConfig(StageOptions):
         default=16, metadata={"help": "Stage II: consecutive frames per iteration (0: all)"}
     )
     human_gaussians: int = field(default=3000, metadata={"help": "Stage II: Gaussians on the body for L_r^h"})
+    human_lr_pose: float = field(
+        default=1e-3, metadata={"help": "Stage II: Adam lr of the joint rotations, radians"}
+    )
+    human_lr_root: float = field(
+        default=1e-3, metadata={"help": "Stage II: Adam lr of the root rotation (rad) and translation (m)"}
+    )
     lambda_k: float = field(default=1e4, metadata={"help": "Stage II: weight λ_k of the kinematic loss"})
+    contact_max_lift_m: float = field(
+        default=0.0,
+        metadata={"help": "Stage II: a contact target farther than this from its prior joint is dropped, "
+                  "metres (≤ 0: none; docs/arthoi.md)"},
+    )  # fmt: skip
     lambda_p: float = field(default=1.0, metadata={"help": "Stage II: weight λ_p of the prior loss"})
     lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
@@ -399,11 +410,12 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
     from arthoi_bench.methods.arthoi.stage2 import Stage2Config
 
     return Stage2Config(
-        iterations=config.human_iterations, batch_frames=config.human_batch_frames, lambda_k=config.lambda_k,
+        iterations=config.human_iterations, batch_frames=config.human_batch_frames,
+        lr_pose=config.human_lr_pose, lr_root=config.human_lr_root, lambda_k=config.lambda_k,
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
         lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
         collision_signed=config.collision_signed, collision_body=config.collision_body,
-        collision_mesh=config.collision_mesh, seed=seed,
+        collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m, seed=seed,
     )  # fmt: skip
 
 

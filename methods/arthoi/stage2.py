@@ -463,6 +463,11 @@ class Stage2Config:
     mesh_clearance_m: float = field(
         default=0.002, metadata={"help": "collision_mesh: distance kept from the object's surface, metres"}
     )
+    contact_max_lift_m: float = field(
+        default=0.0,
+        metadata={"help": "a contact target farther than this from its prior joint is dropped, metres "
+                  "(≤ 0: none; stands in for the joint confidence a prior file does not carry)"},
+    )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -498,8 +503,15 @@ def derive_contact_targets(
     candidates: np.ndarray,
     k_neighbours: int = 8,
     offset_m: float = 0.01,
+    max_lift_m: float = 0.0,
 ) -> ContactTargets:
     """Steps 1–4 of the paper's Stage II over a video.
+
+    ``max_lift_m`` stands in for the paper's joint confidence, which a prior read from a file does not
+    carry: a target farther than that from its prior joint is dropped. The contact region is every pixel
+    where the human hides the object, so a hand that merely passes in front of it (the free hand, the
+    reaching hand before it arrives) projects into it too; its target then lies on the surface far
+    behind it, and pulling it there drags the body away from the prior.
 
     Args:
         prior_joints: (T, J, 3) the prior's joints, world metres.
@@ -513,9 +525,11 @@ def derive_contact_targets(
         candidates: joint indices that may touch (hands).
         k_neighbours: image-space neighbours of the lifting step.
         offset_m: the lifting step's offset toward the camera, metres.
+        max_lift_m: largest distance from a prior joint to its target, metres (≤ 0: no limit).
 
     Returns:
-        The targets (joints without a dynamic Gaussian nearby are dropped).
+        The targets (joints without a dynamic Gaussian nearby, or farther than ``max_lift_m`` from it,
+        are dropped).
     """
     active = contact_frames(part_transforms)
     frames, joints, targets = [], [], []
@@ -528,6 +542,8 @@ def derive_contact_targets(
         if len(kept) == 0:
             continue
         lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
+        if max_lift_m > 0:
+            found &= np.linalg.norm(lifted - prior_joints[t, kept], axis=1) <= max_lift_m  # NaN: not found
         for j, target in zip(kept[found], lifted[found], strict=True):
             frames.append(int(t))
             joints.append(int(j))
