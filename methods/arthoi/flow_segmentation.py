@@ -723,19 +723,23 @@ def region_veto(
     result, removed = [], 0
     for k, mask in enumerate(part_masks, start=1):
         mask = mask.copy()
-        undecided = mask & (regions == 0)
+        thin = [0]  # regions no face vote decides: creases, and faces with under min_votes votes
         for region in np.unique(regions[mask]):
             if region == 0:
                 continue
             here = track_region == region
             for_part, against = int((here & (votes == k)).sum()), int((here & (votes == 0)).sum())
             if for_part + against < min_votes:
-                undecided |= mask & (regions == region)
+                thin.append(int(region))
             elif for_part < min_share * (for_part + against):
                 taken = mask & (regions == region)
                 removed += int(taken.sum())
                 mask &= ~taken
-        voters = np.flatnonzero(known & ((votes == k) | ((votes == 0) & still_tracks))) if pixel_k > 0 else []
+        if pixel_k <= 0:
+            result.append(mask)
+            continue
+        voters = np.flatnonzero(known & ((votes == k) | ((votes == 0) & still_tracks)))
+        undecided = mask & np.isin(regions, thin)
         if len(voters) and undecided.any():
             from scipy.spatial import cKDTree
 

@@ -1643,8 +1643,11 @@ def run_stage1_parts(
     slide_search = joint_prior and config.hinge_relocalise and config.slide_search
     slides: list[Tensor | None] = [None] * n_parts  # the part's slide direction, once it slides
     slide_from = np.full(n_parts, -1, dtype=np.int64)
-    centroids = [tensors.means[masks[k]].to(torch.float64).mean(dim=0) for k in range(n_parts)]
-    sliding_config = replace(config, translation_only=True)
+    centroids: list[Tensor] = []  # per part, the centroid its slide coordinate measures (slide_search)
+    sliding_config = config
+    if slide_search:
+        centroids = [tensors.means[masks[k]].to(torch.float64).mean(dim=0) for k in range(n_parts)]
+        sliding_config = replace(config, translation_only=True)
     if joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search):
         edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
     slide_axes: list[np.ndarray | None] = [None] * n_parts
