@@ -208,7 +208,11 @@ def make_toy_hoi_sample(sample_id: str = "toy-hoi-0", n_frames: int = 8) -> Samp
     human_mask[:, 3:-3, 1:4] = True
     contact = np.arange(n_frames) >= n_frames // 2
     gt = dataclasses.replace(
-        sample.ground_truth, contact_frames=contact, human_motion={"body_model": "mesh", "joints": joints}
+        sample.ground_truth,
+        contact_frames=contact,
+        human_motion={
+            "body_model": "mesh", "vertices": vertices, "joints": joints, "constants": {"faces": faces}
+        },
     )
     return dataclasses.replace(
         sample,

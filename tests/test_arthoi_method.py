@@ -98,8 +98,9 @@ def test_ablations_set_the_intended_flags() -> None:
     assert not stage2_config(ARTHOI.resolve_config(None, {"collision_mesh": "false"}), seed=0).collision_mesh
     # Stage II's rates and the contact-target gate reach Stage2Config.
     options = {"human_lr_pose": "0.004", "human_lr_root": "0.002", "contact_max_lift_m": "0.25"}
-    custom_2 = stage2_config(ARTHOI.resolve_config(None, options), seed=0)
+    custom_2 = stage2_config(ARTHOI.resolve_config(None, {**options, "kinematic_surface": "true"}), seed=0)
     assert (custom_2.lr_pose, custom_2.lr_root, custom_2.contact_max_lift_m) == (0.004, 0.002, 0.25)
+    assert custom_2.kinematic_surface and not stage2_config(ARTHOI.resolve_config(), seed=0).kinematic_surface
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 

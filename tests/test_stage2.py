@@ -18,6 +18,7 @@ from arthoi_bench.methods.arthoi.stage2 import (
     contact_region,
     foot_sliding_loss,
     kinematic_loss,
+    kinematic_surface_loss,
     lift_contacts,
     prior_loss,
     smoothness_loss,
@@ -141,6 +142,40 @@ def test_losses_have_known_values_and_gradients() -> None:
     assert loss.item() == pytest.approx(0.006)
     loss.backward()
     np.testing.assert_allclose(hand.grad[0, 0].numpy(), [1.0, 0.0, 0.0])  # pushed away from the point
+
+
+def test_kinematic_surface_loss_pulls_the_nearest_hand_vertex_only() -> None:
+    # Frame 0: a hand of three vertices at x = 0.1, 0.2, 0.5 m; a target at the origin: the vertex at
+    # 0.1 m is nearest, the loss is 0.1², its gradient 2 (v − K) on that vertex alone.
+    vertices = torch.zeros((2, 5, 3), dtype=torch.float64)
+    vertices[0, 1:4, 0] = torch.tensor([0.1, 0.2, 0.5], dtype=torch.float64)
+    vertices[1, 1:4, 0] = torch.tensor([0.3, 0.05, 0.4], dtype=torch.float64)
+    vertices.requires_grad_(True)
+    hand = {7: torch.tensor([1, 2, 3])}
+    loss = kinematic_surface_loss(
+        vertices, torch.tensor([0, 1]), torch.tensor([7, 7]), torch.zeros((2, 3), dtype=torch.float64), hand
+    )
+    assert float(loss.detach()) == pytest.approx(0.1**2 + 0.05**2)
+    loss.backward()
+    expected = torch.zeros_like(vertices)
+    expected[0, 1, 0], expected[1, 2, 0] = 0.2, 0.1
+    torch.testing.assert_close(vertices.grad, expected)
+
+
+def test_kinematic_surface_loss_equals_a_plain_minimum_over_each_hand() -> None:
+    rng = np.random.default_rng(3)
+    vertices = torch.as_tensor(rng.normal(size=(6, 40, 3)))
+    frames, joints = torch.as_tensor(rng.integers(0, 6, 25)), torch.as_tensor(rng.choice([4, 9], 25))
+    targets = torch.as_tensor(rng.normal(size=(25, 3)))
+    hands = {4: torch.arange(0, 15), 9: torch.arange(20, 40)}
+    reference = sum(
+        float(((vertices[f, hands[int(j)]] - k) ** 2).sum(dim=1).min())
+        for f, j, k in zip(frames, joints, targets, strict=True)
+    )
+    loss = kinematic_surface_loss(vertices, frames, joints, targets, hands)
+    assert float(loss.detach()) == pytest.approx(reference, rel=1e-12)
+    with pytest.raises(KeyError):
+        kinematic_surface_loss(vertices, frames, joints, targets, {4: hands[4]})
 
 
 def test_sparse_collision_loss_equals_the_dense_one() -> None:
@@ -269,6 +304,41 @@ def test_stage2_pulls_the_hand_to_its_contact_targets_and_keeps_the_rest() -> No
     np.testing.assert_allclose(free["pose"], _toy_prior(20)["pose"], atol=1e-6)
 
 
+TIP_OFFSET = np.array([0.08, 0.0, 0.0])  # a "fingertip" vertex 8 cm from the wrist, in the arm's plane
+BACK_OFFSET = np.array([0.0, 0.0, 0.3])  # a second hand vertex, never the nearest
+
+
+def _toy_body_with_tip(params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`_toy_body` plus a hand's skin: vertices 28 and 29 at the wrist + TIP_OFFSET / BACK_OFFSET."""
+    joints, _ = _toy_body(params)
+    skin = joints[:, WRIST, None] + torch.as_tensor(np.stack([TIP_OFFSET, BACK_OFFSET]))
+    return torch.cat([joints, skin], dim=1), joints
+
+
+def test_stage2_kinematic_surface_brings_the_hand_skin_to_the_target_not_the_joint() -> None:
+    from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, run_stage2
+
+    frames = np.arange(6, 14)
+    wrist = _wrist_targets(frames, 0.4)  # where the wrist is when the arm has turned 0.4 rad
+    surface = ContactTargets(frames, wrist.joints, wrist.targets + TIP_OFFSET, wrist.contact_frames)
+    problem = dataclasses.replace(
+        _problem(surface), body=_toy_body_with_tip, joint_vertices={WRIST: np.array([28, 29])}
+    )
+    config = Stage2Config(iterations=400, batch_frames=8, lr_pose=2e-2, lr_root=1e-3, use_Lr=False)
+    tips = {}
+    for on in (True, False):
+        refined, _ = run_stage2(problem, dataclasses.replace(config, kinematic_surface=on))
+        vertices, _ = _toy_body_with_tip({k: torch.as_tensor(v) for k, v in refined.items()})
+        tips[on] = np.linalg.norm(vertices[frames, 28].detach().numpy() - surface.targets, axis=1)
+    # The skin reaches the target; pulling the joint there instead leaves the skin 8 cm past it.
+    assert tips[True].max() < 0.02 and tips[False].min() > 0.04, tips
+    with pytest.raises(ValueError, match="joint_vertices"):
+        run_stage2(
+            dataclasses.replace(problem, joint_vertices=None),
+            dataclasses.replace(config, iterations=1, kinematic_surface=True),
+        )
+
+
 def test_stage2_holds_a_planted_foot_still() -> None:
     from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, run_stage2
 
@@ -380,6 +450,12 @@ def test_derive_contact_targets_drops_a_hand_far_in_front_of_its_target() -> Non
     assert gated.joints.tolist() == [3] * n_frames and gated.frames.tolist() == list(range(n_frames))
     np.testing.assert_allclose(gated.targets, every.targets[every.joints == 3])
     assert np.linalg.norm(gated.targets - joints[:, 3], axis=1).max() < 0.3
+    # Measured from the hands' skin: hand 4's skin reaches to 4 cm in front of the door (its joint 0.65 m
+    # away), hand 3's skin is 0.4 m off to the side: now hand 4 keeps its targets and hand 3 loses them.
+    skin = np.stack([joints[:, 3] + [0.4, 0.0, 0.0], joints[:, 3] * (0.91 / 0.95)], axis=1)  # (T, 2, 3)
+    from_skin = derive_contact_targets(*args, max_lift_m=0.3, lift_from=(skin, {3: [0], 4: [1]}))
+    assert from_skin.joints.tolist() == [4] * n_frames
+    np.testing.assert_allclose(from_skin.targets, every.targets[every.joints == 4])
 
 
 def test_posed_surface_moves_points_and_normals_with_their_part() -> None:

@@ -31,7 +31,7 @@ import numpy as np
 
 from arthoi_bench.api.errors import ValidationError
 from arthoi_bench.api.result import HumanMotion
-from arthoi_bench.body import JOINT_INDEX, get_body_model
+from arthoi_bench.body import CANONICAL_JOINTS, JOINT_INDEX, get_body_model
 from arthoi_bench.methods.arthoi.object_gaussians import gaussian_normals
 from arthoi_bench.methods.arthoi.stage2 import ContactTargets, Stage2Config, Stage2Problem, run_stage2
 
@@ -162,6 +162,7 @@ class HumanSetup:
         body: differentiable ``body(params) → (vertices (T, V, 3), joints (T, J, 3))``.
         root_names: the body model's root parameters.
         prior_joints: (T, J, 3) the prior's joints, world metres.
+        prior_vertices: (T, V, 3) the prior's vertices, world metres.
         hands: (V_h,) hand vertex indices; feet: ``left_foot`` / ``right_foot`` vertex indices.
         others: (V − V_h,) every other vertex (``collision_body``).
         foot_contacts: (T, 2) bool per foot (left, right), or None.
@@ -169,11 +170,13 @@ class HumanSetup:
             (``collision_signed``; none when nothing moves), else a subsample of the moving parts'.
         render_loss: L_r^h as ``render_loss(vertices (B, V, 3), frames (B,))``, or None.
         n_human_gaussians: Gaussians on the body (0 without L_r^h).
+        joint_vertices: each of :data:`HAND_JOINTS` → the vertices of its hand (``kinematic_surface``).
     """
 
     body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
     root_names: tuple[str, ...]
     prior_joints: np.ndarray
+    prior_vertices: np.ndarray
     hands: np.ndarray
     others: np.ndarray
     feet: Mapping[str, np.ndarray]
@@ -181,6 +184,7 @@ class HumanSetup:
     collision_gaussians: np.ndarray
     render_loss: Callable[[Tensor, Tensor], Tensor] | None
     n_human_gaussians: int
+    joint_vertices: Mapping[int, np.ndarray]
 
 
 def prepare_human(
@@ -209,6 +213,9 @@ def prepare_human(
     camera = sample.camera
     sets = model.vertex_sets()
     hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
+    joint_vertices = {
+        j: sets["left_hand" if CANONICAL_JOINTS[j].startswith("left_") else "right_hand"] for j in HAND_JOINTS
+    }
     others = np.setdiff1d(np.arange(np.asarray(vertices).shape[1]), hands)
     feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
     foot_contacts = None
@@ -236,8 +243,8 @@ def prepare_human(
             beta=config.beta_silhouette, backend=backend,
         )  # fmt: skip
     return HumanSetup(
-        body, root_names, joints, hands, others, feet, foot_contacts, collision_gaussians, render_loss,
-        n_gaussians,
+        body, root_names, joints, np.asarray(vertices), hands, others, feet, foot_contacts,
+        collision_gaussians, render_loss, n_gaussians, joint_vertices,
     )  # fmt: skip
 
 
@@ -283,10 +290,12 @@ def human_contact_targets(
     part_transforms: np.ndarray,
     backend: str = "auto",
     max_lift_m: float = 0.0,
+    lift_from_hand: bool = False,
 ) -> ContactTargets:
     """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I).
 
-    ``max_lift_m``: largest distance from a prior joint to its target, metres (≤ 0: no limit;
+    ``max_lift_m``: largest distance from a prior joint (with ``lift_from_hand``: from the nearest vertex
+    of its hand) to its target, metres (≤ 0: no limit;
     :func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`).
     """
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
@@ -298,6 +307,7 @@ def human_contact_targets(
         setup.prior_joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
         np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
         max_lift_m=max_lift_m,
+        lift_from=(setup.prior_vertices, setup.joint_vertices) if lift_from_hand else None,
     )  # fmt: skip
 
 
@@ -370,7 +380,7 @@ def run_human_stage(
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(
-        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m
+        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m, config.kinematic_surface
     )
     collision = normals = surface = surface_normals = collider = None
     if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used
@@ -394,7 +404,7 @@ def run_human_stage(
         body_vertices=setup.others if surface is not None else None,
         surface_points=None if surface is None else surface.__getitem__,
         surface_normals=None if surface_normals is None else surface_normals.__getitem__,
-        collider=collider,
+        collider=collider, joint_vertices=setup.joint_vertices,
     )  # fmt: skip
     refined, curve = run_stage2(problem, config)
     motion = HumanMotion(body_model=prior.body_model, params=refined, constants=dict(prior.constants))

@@ -238,12 +238,13 @@ def run_joint_stage(
     for iteration in ctx.track(range(config.joint_iterations), "arthoi joint stage"):
         if human is not None and iteration % config.joint_target_every == 0:
             targets = human_contact_targets(
-                sample, human, cloud, part, current_transforms(), config.backend, config.contact_max_lift_m
+                sample, human, cloud, part, current_transforms(), config.backend, config.contact_max_lift_m,
+                config.kinematic_surface,
             )
             problem = Stage2Problem(
                 body=human.body, prior=sample.pose_prior.params, root_names=human.root_names, targets=targets,
                 foot_vertices=human.feet, foot_contacts=human.foot_contacts, hand_vertices=human.hands,
-                render_loss=human.render_loss,
+                render_loss=human.render_loss, joint_vertices=human.joint_vertices,
             )  # fmt: skip
             loss_tensors = HumanLossTensors.of(problem)
         start = int(rng.integers(0, n_frames - window + 1))

@@ -337,8 +337,14 @@ class ArthoiConfig(StageOptions):
     lambda_k: float = field(default=1e4, metadata={"help": "Stage II: weight λ_k of the kinematic loss"})
     contact_max_lift_m: float = field(
         default=0.0,
-        metadata={"help": "Stage II: a contact target farther than this from its prior joint is dropped, "
-                  "metres (≤ 0: none; docs/arthoi.md)"},
+        metadata={"help": "Stage II: a contact target farther than this from its prior joint (with "
+                  "kinematic_surface: from the nearest vertex of its hand) is dropped, metres (≤ 0: none; "
+                  "docs/arthoi.md)"},
+    )  # fmt: skip
+    kinematic_surface: bool = field(
+        default=False,
+        metadata={"help": "Stage II: L_k pulls the nearest vertex of the joint's hand to each contact "
+                  "target, not the joint itself (beyond the paper; docs/arthoi.md)"},
     )  # fmt: skip
     lambda_p: float = field(default=1.0, metadata={"help": "Stage II: weight λ_p of the prior loss"})
     lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
@@ -415,7 +421,8 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
         lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
         collision_signed=config.collision_signed, collision_body=config.collision_body,
-        collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m, seed=seed,
+        collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m,
+        kinematic_surface=config.kinematic_surface, seed=seed,
     )  # fmt: skip
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "derive_contact_targets",
     "foot_sliding_loss",
     "kinematic_loss",
+    "kinematic_surface_loss",
     "lift_contacts",
     "prior_loss",
     "run_stage2",
@@ -262,6 +263,43 @@ def kinematic_loss(joints: Tensor, target_frames: Tensor, target_joints: Tensor,
     return ((joints[target_frames, target_joints] - targets) ** 2).sum()
 
 
+def kinematic_surface_loss(
+    vertices: Tensor,
+    target_frames: Tensor,
+    target_joints: Tensor,
+    targets: Tensor,
+    joint_vertices: Mapping[int, Tensor],
+) -> Tensor:
+    """L_k on the hand's surface: Σ_t Σ_{j ∈ K_t} min_{v ∈ H_j} ‖v(t) − K_j(t)‖², metres².
+
+    The target is a point of the object's surface that the hand touches (the paper lifts it to the
+    object and names fingertips among the joints it pulls there); a wrist or a finger's base joint lies
+    inside the hand, centimetres from that surface (on synth-hoi's grasps the true wrist is 3–12 cm from
+    the object). Here each target pulls the nearest vertex of the joint's hand H_j (chosen on a detached
+    copy each step, then only its distance is differentiated), so the hand's skin reaches the target
+    and its joints keep their distance from it.
+
+    Args:
+        vertices: (T, V, 3) body vertices.
+        target_frames: (n,) long frame of each target.
+        target_joints: (n,) long joint of each target.
+        targets: (n, 3) the targets K_j(t).
+        joint_vertices: joint index → (C,) long vertices of its hand; every target joint must be a key.
+
+    Raises:
+        KeyError: a target's joint has no vertex set.
+    """
+    total = vertices.sum() * 0.0
+    for joint in sorted(set(target_joints.tolist())):
+        chosen = target_joints == joint
+        candidates = joint_vertices[int(joint)]
+        points = vertices[target_frames[chosen]][:, candidates]  # (n_j, C, 3)
+        squared = ((points - targets[chosen][:, None]) ** 2).sum(dim=-1)  # (n_j, C)
+        nearest = squared.detach().argmin(dim=1)
+        total = total + squared.gather(1, nearest[:, None]).sum()
+    return total
+
+
 def prior_loss(
     params: dict[str, Tensor], prior: dict[str, Tensor], weights: dict[str, float] | None = None
 ) -> Tensor:
@@ -466,7 +504,13 @@ class Stage2Config:
     contact_max_lift_m: float = field(
         default=0.0,
         metadata={"help": "a contact target farther than this from its prior joint is dropped, metres "
-                  "(≤ 0: none; stands in for the joint confidence a prior file does not carry)"},
+                  "(≤ 0: none; stands in for the joint confidence a prior file does not carry; the callers "
+                  "measure it from the hand's nearest vertex with kinematic_surface)"},
+    )  # fmt: skip
+    kinematic_surface: bool = field(
+        default=False,
+        metadata={"help": "L_k pulls the nearest vertex of the joint's hand to each target, not the joint "
+                  "(needs Stage2Problem.joint_vertices; kinematic_surface_loss)"},
     )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
@@ -504,6 +548,7 @@ def derive_contact_targets(
     k_neighbours: int = 8,
     offset_m: float = 0.01,
     max_lift_m: float = 0.0,
+    lift_from: tuple[np.ndarray, Mapping[int, np.ndarray]] | None = None,
 ) -> ContactTargets:
     """Steps 1–4 of the paper's Stage II over a video.
 
@@ -511,7 +556,8 @@ def derive_contact_targets(
     carry: a target farther than that from its prior joint is dropped. The contact region is every pixel
     where the human hides the object, so a hand that merely passes in front of it (the free hand, the
     reaching hand before it arrives) projects into it too; its target then lies on the surface far
-    behind it, and pulling it there drags the body away from the prior.
+    behind it, and pulling it there drags the body away from the prior. With ``lift_from`` the distance
+    is measured from the nearest vertex of the joint's hand instead (what ``kinematic_surface`` pulls).
 
     Args:
         prior_joints: (T, J, 3) the prior's joints, world metres.
@@ -526,6 +572,8 @@ def derive_contact_targets(
         k_neighbours: image-space neighbours of the lifting step.
         offset_m: the lifting step's offset toward the camera, metres.
         max_lift_m: largest distance from a prior joint to its target, metres (≤ 0: no limit).
+        lift_from: ``(prior_vertices (T, V, 3), joint → (C,) hand vertices)``: ``max_lift_m`` is measured
+            from the nearest of the joint's hand vertices of the prior; None: from the joint.
 
     Returns:
         The targets (joints without a dynamic Gaussian nearby, or farther than ``max_lift_m`` from it,
@@ -543,7 +591,15 @@ def derive_contact_targets(
             continue
         lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
         if max_lift_m > 0:
-            found &= np.linalg.norm(lifted - prior_joints[t, kept], axis=1) <= max_lift_m  # NaN: not found
+            if lift_from is None:
+                lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
+            else:
+                vertices, hands = lift_from
+                lift = np.array([
+                    np.linalg.norm(vertices[t, hands[int(j)]] - point, axis=1).min()
+                    for j, point in zip(kept, lifted, strict=True)
+                ])  # fmt: skip
+            found &= lift <= max_lift_m  # NaN (not found) compares False
         for j, target in zip(kept[found], lifted[found], strict=True):
             frames.append(int(t))
             joints.append(int(j))
@@ -574,6 +630,7 @@ class Stage2Problem:
         surface_points: t ↦ (S, 3) every object Gaussian at frame t (``collision_body``), or None.
         surface_normals: t ↦ (S, 3) their outward normals, or None.
         collider: the object's mesh posed by Stage I (``collision_mesh``), or None.
+        joint_vertices: joint index → (C,) vertices of that joint's hand (``kinematic_surface``), or None.
     """
 
     body: Callable[[dict[str, Tensor]], tuple[Tensor, Tensor]]
@@ -590,6 +647,7 @@ class Stage2Problem:
     surface_points: Callable[[int], np.ndarray] | None = None
     surface_normals: Callable[[int], np.ndarray] | None = None
     collider: MeshCollider | None = None
+    joint_vertices: Mapping[int, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -602,6 +660,7 @@ class HumanLossTensors:
     hands: Tensor
     feet: Mapping[str, Tensor]
     body: Tensor
+    joint_vertices: Mapping[int, Tensor] = field(default_factory=dict)
 
     @classmethod
     def of(cls, problem: Stage2Problem) -> HumanLossTensors:
@@ -609,12 +668,14 @@ class HumanLossTensors:
         import torch
 
         body = np.zeros(0, dtype=np.int64) if problem.body_vertices is None else problem.body_vertices
+        joint_vertices = problem.joint_vertices or {}
         return cls(
             torch.as_tensor(problem.targets.frames), torch.as_tensor(problem.targets.joints),
             torch.as_tensor(problem.targets.targets),
             torch.as_tensor(np.asarray(problem.hand_vertices, dtype=np.int64)),
             {k: torch.as_tensor(np.asarray(v, dtype=np.int64)) for k, v in problem.foot_vertices.items()},
             torch.as_tensor(np.asarray(body, dtype=np.int64)),
+            {int(j): torch.as_tensor(np.asarray(v, dtype=np.int64)) for j, v in joint_vertices.items()},
         )  # fmt: skip
 
 
@@ -659,10 +720,16 @@ def human_window_loss(
     loss = config.lambda_p * prior_loss(batch, prior_batch, weights)
     if config.use_Lk and len(tensors.targets):
         inside = (tensors.target_frames >= start) & (tensors.target_frames < start + window)
-        loss = loss + config.lambda_k * kinematic_loss(
-            joints, tensors.target_frames[inside] - start, tensors.target_joints[inside],
-            tensors.targets[inside],
-        )  # fmt: skip
+        frames_in, joints_in = tensors.target_frames[inside] - start, tensors.target_joints[inside]
+        if config.kinematic_surface:
+            if not tensors.joint_vertices:
+                raise ValueError("Stage II: kinematic_surface needs the problem's joint_vertices")
+            term = kinematic_surface_loss(
+                vertices, frames_in, joints_in, tensors.targets[inside], tensors.joint_vertices
+            )
+        else:
+            term = kinematic_loss(joints, frames_in, joints_in, tensors.targets[inside])
+        loss = loss + config.lambda_k * term
     if config.use_Ls:
         loss = loss + config.lambda_s * smoothness_loss(joints)
     if problem.foot_contacts is not None:
