@@ -34,8 +34,22 @@ RIGID_COLUMNS: tuple[MetricColumn, ...] = tuple(
     c for c in INTERACTION_COLUMNS if c.column.key in ("foot_sliding", "contact", "penetration")
 )
 
+#: The human-accuracy table's columns (ours; the paper has no such table): joint errors against the
+#: sample's ground-truth motion, then contact % for comparison.
+HUMAN_COLUMNS: tuple[MetricColumn, ...] = (
+    _metric_column("mpjpe", "MPJPE", "human_joint_error", "mpjpe", "m", "down", sample_std=True),
+    _metric_column("hand_jpe", "Hand JPE", "human_joint_error", "hand_jpe", "m", "down", sample_std=True),
+    _metric_column("hand_jpe_contact", "Hand JPE (contact)", "human_joint_error", "hand_jpe_contact", "m",
+                   "down", sample_std=True),
+    _metric_column("root_error", "Root err.", "human_joint_error", "root_error", "m", "down",
+                   sample_std=True),
+    _metric_column("contact", "Contact", "contact", "contact_ratio", "ratio", "up", sample_std=True),
+)  # fmt: skip
+
 #: Metrics that make a run belong in the interaction (or rigid) table.
 INTERACTION_METRICS: tuple[str, ...] = tuple(dict.fromkeys(c.metric for c in INTERACTION_COLUMNS))
+#: The metric that makes a run belong in the human-accuracy table.
+HUMAN_METRICS: tuple[str, ...] = ("human_joint_error",)
 
 ZERO_SHOT = Column("zero_shot", "Zero-shot", check=True)
 
@@ -115,4 +129,33 @@ def build_rigid_table(
                      "(ours: cm).")
     return build_metric_table(
         run_dirs, RIGID_COLUMNS, paper, "Rigid objects (monocular RGB)", "tab:rigid", notes, metric_versions
+    )
+
+
+def build_human_table(
+    run_dirs: Iterable[Path | str], metric_versions: Mapping[str, int] | None = None
+) -> Table:
+    """The human-accuracy table: joint errors against the ground-truth motion, and contact %.
+
+    Contact % rewards a hand near the reconstructed object wherever the true hand was (docs/metrics.md,
+    ``human_joint_error``); this table puts the two side by side. The paper has no such table, so no
+    paper rows follow.
+
+    Args:
+        run_dirs: run folders with ``human_joint_error`` scores (an empty list gives an empty table).
+        metric_versions: pinned metric versions.
+
+    Returns:
+        Label columns Method, Ablation, Dataset, N; MPJPE, Hand JPE, Hand JPE (contact), Root err.,
+        Contact.
+
+    Raises:
+        UserError: a column would mix metric versions.
+    """
+    notes = [_STD_NOTE, "Joint errors against the sample's ground-truth human motion, world frame, no "
+             "alignment; Hand JPE: the wrists, (contact): over the ground-truth contact frames; contact as "
+             "in the interaction table. Ours: the paper reports no such table."]  # fmt: skip
+    return build_metric_table(
+        run_dirs, HUMAN_COLUMNS, None, "Human accuracy against the ground truth", "tab:human", notes,
+        metric_versions,
     )

@@ -8,6 +8,8 @@ Which runs go in which table (each table also lists the paper's rows, labelled "
 * ``articulation`` (Table 3): runs that have ``rotation_error`` scores.
 * ``rigid`` (Table 4): as ``interaction``, on the rigid-object datasets (:data:`RIGID_DATASETS`).
 * ``ablation`` (Table 6): the runs of ``arthoi`` (every ablation).
+* ``human`` (ours, no paper rows): runs that scored ``human_joint_error`` with status ok (samples with a
+  ground-truth human motion): joint errors beside contact %.
 
 A table without matching runs is still written, with the paper's rows and a note saying so. Figures
 (PNG, plus PDF on request): per-frame rotation error, contact timelines (ground truth from the dataset
@@ -41,12 +43,18 @@ from arthoi_bench.reports.articulation import (
 )
 from arthoi_bench.reports.capabilities import build_capability_table
 from arthoi_bench.reports.html import DEFAULT_MAX_VIDEO_BYTES, SampleVideos, Video, build_html, write_html
-from arthoi_bench.reports.interaction import INTERACTION_METRICS, build_interaction_table, build_rigid_table
+from arthoi_bench.reports.interaction import (
+    HUMAN_METRICS,
+    INTERACTION_METRICS,
+    build_human_table,
+    build_interaction_table,
+    build_rigid_table,
+)
 from arthoi_bench.reports.paper_numbers import ABLATION
 from arthoi_bench.reports.tables import Table, render_csv, render_latex, render_markdown
 
-#: Table names of ``report --table``, in the paper's order; ``all`` is every one.
-TABLES: tuple[str, ...] = ("capabilities", "interaction", "articulation", "rigid", "ablation")
+#: Table names of ``report --table``, in the paper's order (then ours, ``human``); ``all`` is every one.
+TABLES: tuple[str, ...] = ("capabilities", "interaction", "articulation", "rigid", "ablation", "human")
 #: Datasets whose runs form the rigid-object table.
 RIGID_DATASETS: tuple[str, ...] = ("synth-rigid",)
 RENDERERS: dict[str, Callable[[Table], str]] = {
@@ -110,6 +118,7 @@ def select_runs(
         "articulation": [r for r in runs if r.versions("rotation_error")],
         "rigid": [r for r in interaction if r.run["dataset"] in rigid_datasets],
         "ablation": [r for r in runs if r.run.get("method") == method],
+        "human": [r for r in runs if _has_ok(r, HUMAN_METRICS)],
     }
 
 
@@ -129,6 +138,8 @@ def _build_table(
         table = build_articulation_table(paths, versions)
     elif name == "rigid":
         table = build_rigid_table(paths, versions)
+    elif name == "human":
+        table = build_human_table(paths, versions)
     elif runs:
         table = build_ablation_table(paths, versions)
     else:

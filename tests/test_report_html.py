@@ -57,7 +57,7 @@ def test_report_all_writes_tables_figures_and_page(exported_runs, capsys):
     assert main(["report", str(root), "--table", "all", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "**Interaction quality**" in printed and "**Comparison of capabilities**" in printed
-    for name in ("capabilities", "interaction", "articulation", "rigid", "ablation"):
+    for name in ("capabilities", "interaction", "articulation", "rigid", "ablation", "human"):
         assert all((out / f"{name}.{ext}").is_file() for ext in ("md", "tex", "csv"))
     interaction = (out / "interaction.md").read_text(encoding="utf-8")
     assert "| dummy-hoi | exact | toy-hoi | 1 | ✗ |" in interaction
@@ -78,7 +78,7 @@ def test_report_page_in_headless_chromium(exported_runs, tmp_path):
     out = root.parent / "report-chromium"
     assert main(["-q", "report", str(root), "--table", "all", "--out", str(out)]) == 0
     dom = dump_dom((out / "report.html").as_uri(), tmp_path / "profile")
-    assert dom.count("<table>") == 5
+    assert dom.count("<table>") == 6
     assert re.search(r'<tr class="reported" data-source="reported in paper"', dom)
     assert dom.count("<video") == 3 and dom.count("<img") == 4
     assert 'data-videos-loaded="3"' in dom  # every embedded MP4 decoded far enough to know its size

@@ -78,6 +78,8 @@ def hoi_runs(tmp_path) -> Path:
         "foot_sliding": {"foot_sliding": [0.002, 0.004, 0.003]},
         "contact": {"contact_ratio": [0.5, 0.7, 0.9]},
         "penetration": {"ratio": [0.001, 0.003, 0.002]},
+        "human_joint_error": {"mpjpe": [0.08, 0.09, 0.10], "hand_jpe": [0.1, 0.1, 0.1],
+                              "hand_jpe_contact": [0.12, 0.1, 0.08], "root_error": [0.05, 0.05, 0.05]},
     }, per_frame={"contact": {"s0": {"contact": [0.0, 1.0, 1.0, 0.0]}},
                   "penetration": {"s0": {"max_depth": [0.0, 0.01, 0.03, 0.0]},
                                   "s1": {"max_depth": [0.02, 0.0]}}})  # fmt: skip
@@ -204,6 +206,22 @@ def test_paper_numbers_match_the_tex():
     assert [1 if m.startswith("2713") else 0 for m in marks] == ours
 
 
+def test_human_table_has_the_joint_errors_in_cm_and_no_paper_rows(hoi_runs):
+    from arthoi_bench.reports.interaction import build_human_table
+
+    table = build_human_table([hoi_runs / "synth-hoi" / "arthoi" / "full" / "cfg-1"])
+    keys = ["mpjpe", "hand_jpe", "hand_jpe_contact", "root_error", "contact"]
+    assert [c.key for c in table.columns] == keys
+    (row,) = table.rows
+    assert row.measured and row.labels == ("arthoi", "full", "synth-hoi", "3")
+    mpjpe = row.cell("mpjpe")  # 8 / 9 / 10 cm: mean 9, population std sqrt(2/3)
+    assert mpjpe.value == pytest.approx(9.0) and mpjpe.std == pytest.approx((2 / 3) ** 0.5)
+    assert row.cell("hand_jpe_contact").value == pytest.approx(10.0)
+    assert row.cell("contact").value == pytest.approx(70.0)
+    md = render_markdown(table)
+    assert "MPJPE" in md and "reported in paper" not in md and "the paper reports no such table" in md
+
+
 def test_cells_with_std_and_checks_render_in_every_format():
     table = Table("t", ("M",), (Column("a", "A", "%", "up"), Column("c", "C", check=True)),
                   (Row(("x",), {"a": Cell(1.0, std=0.5), "c": Cell(1.0)}, True),
@@ -222,6 +240,7 @@ def test_run_selection_and_table_names(hoi_runs):
     assert [r.run["dataset"] for r in chosen["rigid"]] == ["synth-rigid"]
     assert {r.run["method"] for r in chosen["interaction"]} == {"arthoi", "static"}
     assert chosen["articulation"] == [] and len(chosen["ablation"]) == 2
+    assert [(r.run["method"], r.run["dataset"]) for r in chosen["human"]] == [("arthoi", "synth-hoi")]
     assert parse_tables(["all"]) == list(TABLES) and parse_tables(["rigid", "capabilities"]) == [
         "capabilities", "rigid"]  # fmt: skip
     with pytest.raises(UserError, match="unknown table 'nope'"):
@@ -242,7 +261,7 @@ def test_build_tables_report_writes_all_tables_figures_and_page(hoi_runs, tmp_pa
     assert (out / "rigid.md").read_text(encoding="utf-8") in output.texts["md"]
     assert any("not exported" in w for w in output.warnings)  # no exports in these fake runs
     page = (out / "report.html").read_text(encoding="utf-8")
-    assert page.count("<table>") == 5 and page.count("data:image/png;base64,") == 4
+    assert page.count("<table>") == 6 and page.count("data:image/png;base64,") == 4
     assert "video missing: input video unavailable (no dataset loader given)" in page
     with pytest.raises(UserError, match="unknown formats"):
         build_tables_report([hoi_runs], out, formats=("html",))

@@ -123,10 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--table",
         action="append",
-        choices=("capabilities", "interaction", "articulation", "rigid", "ablation", "all"),
+        choices=("capabilities", "interaction", "articulation", "rigid", "ablation", "human", "all"),
         default=None,
         help="paper table(s) to write in every format, plus the figures and report.html (repeatable; "
-        "`all`: the five tables); without it: the articulation and ablation tables and the rotation plot",
+        "`human`: ours, joint errors against the ground-truth motion; `all`: the six tables); without it: "
+        "the articulation and ablation tables and the rotation plot",
     )
     rep.add_argument(
         "--figure-format", choices=("png", "pdf"), default="png", help="with --table: also write PDF figures"
