@@ -245,6 +245,12 @@ def test_run_selection_and_table_names(hoi_runs):
         "capabilities", "rigid"]  # fmt: skip
     with pytest.raises(UserError, match="unknown table 'nope'"):
         parse_tables(["nope"])
+    # The CLI offers exactly these tables (its parser keeps a literal list so --help needs no report code).
+    from arthoi_bench.cli.main import build_parser
+
+    report = build_parser()._subparsers._group_actions[0].choices["report"]
+    table = next(a for a in report._actions if a.dest == "table")
+    assert list(table.choices) == [*TABLES, "all"]
 
 
 def test_build_tables_report_writes_all_tables_figures_and_page(hoi_runs, tmp_path):
