@@ -27,6 +27,7 @@ from arthoi_bench.body import CANONICAL_JOINTS, JOINT_INDEX, get_body_model
 HAND_JOINTS: tuple[str, ...] = ("left_wrist", "right_wrist")
 #: The root joint of the root error.
 ROOT_JOINT = "pelvis"
+_HAND_INDEX = [JOINT_INDEX[n] for n in HAND_JOINTS]
 
 _VALUES = ("mpjpe", "hand_jpe", "hand_jpe_contact", "root_error")
 
@@ -71,7 +72,7 @@ def joint_errors(
             f"human joint error: estimate has joints {joints.shape}, ground truth {gt_joints.shape}"
         )
     error = np.linalg.norm(joints - gt_joints, axis=-1)  # (T, J)
-    hands = error[:, [JOINT_INDEX[n] for n in HAND_JOINTS]]
+    hands = error[:, _HAND_INDEX]
     values: dict[str, float | None] = {
         "mpjpe": float(error.mean()),
         "hand_jpe": float(hands.mean()),
@@ -104,8 +105,8 @@ def evaluate_human_joint_error(result: HOIResult, sample: Sample, params: Mappin
     Raises:
         ValidationError: frame counts differ, or a body model rejects its parameters.
     """
-    params = {**HUMAN_JOINT_ERROR.params, **params}
     spec = HUMAN_JOINT_ERROR
+    params = {**spec.params, **params}
 
     def not_applicable(reason: str) -> MetricRecord:
         return MetricRecord(
@@ -133,8 +134,9 @@ def evaluate_human_joint_error(result: HOIResult, sample: Sample, params: Mappin
             f"ground truth {len(reference)}"
         )
     values, error = joint_errors(estimate, reference, gt.contact_frames)
-    hands = error[:, [JOINT_INDEX[n] for n in HAND_JOINTS]].mean(axis=1)
-    per_frame = {"mpjpe": error.mean(axis=1).tolist(), "hand_jpe": hands.tolist()}
+    per_frame = {
+        "mpjpe": error.mean(axis=1).tolist(), "hand_jpe": error[:, _HAND_INDEX].mean(axis=1).tolist()
+    }
     return MetricRecord(spec.name, spec.version, sample.id, params, values, per_frame)
 
 
