@@ -101,6 +101,10 @@ def test_ablations_set_the_intended_flags() -> None:
     custom_2 = stage2_config(ARTHOI.resolve_config(None, {**options, "kinematic_surface": "true"}), seed=0)
     assert (custom_2.lr_pose, custom_2.lr_root, custom_2.contact_max_lift_m) == (0.004, 0.002, 0.25)
     assert custom_2.kinematic_surface and not stage2_config(ARTHOI.resolve_config(), seed=0).kinematic_surface
+    swept = stage2_config(
+        ARTHOI.resolve_config(None, {"human_window_schedule": "sweep", "lambda_r_human": "1e5"}), seed=0
+    )
+    assert (swept.window_schedule, swept.lambda_r) == ("sweep", 1e5)
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 
@@ -121,6 +125,9 @@ def test_collision_body_with_joint_opt_is_refused_before_any_work(
     # The signed L_c and the mesh L_c both replace the paper's: asking for both is refused too.
     config = ARTHOI.resolve_config(None, {"collision_signed": "true"})
     with pytest.raises(UserError, match="collision_mesh=false"):
+        ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
+    config = ARTHOI.resolve_config(None, {"human_window_schedule": "cyclic"})
+    with pytest.raises(UserError, match="'cyclic' is not one of random, sweep"):
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
 
 

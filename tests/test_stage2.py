@@ -17,6 +17,7 @@ from arthoi_bench.methods.arthoi.stage2 import (
     contact_intervals,
     contact_region,
     foot_sliding_loss,
+    frame_windows,
     kinematic_loss,
     kinematic_surface_loss,
     lift_contacts,
@@ -107,6 +108,42 @@ def test_contact_intervals() -> None:
     assert contact_intervals(contacts) == [(0, 2), (6, 9)]
     assert contact_intervals(contacts, min_length=1) == [(0, 2), (3, 4), (6, 9)]
     assert contact_intervals(np.zeros(4, bool)) == []
+
+
+def test_frame_windows_random_draws_a_uniform_start_per_iteration() -> None:
+    windows = list(frame_windows(80, 16, 500, np.random.default_rng(3), "random"))
+    reference = np.random.default_rng(3)
+    starts = [int(reference.integers(0, 80 - 16 + 1)) for _ in range(500)]
+    assert [int(w[0]) for w in windows] == starts
+    assert all(np.array_equal(w, np.arange(w[0], w[0] + 16)) for w in windows)
+    coverage = np.bincount(np.concatenate(windows), minlength=80)
+    assert coverage[0] < coverage[40] / 5  # the ends of the video are in few windows
+
+
+def test_frame_windows_sweep_puts_every_frame_in_one_window_per_pass() -> None:
+    n_frames, window = 37, 8
+    windows = list(frame_windows(n_frames, window, 400, np.random.default_rng(0), "sweep"))
+    assert len(windows) == 400
+    assert all(1 <= len(w) <= window and np.array_equal(w, np.arange(w[0], w[-1] + 1)) for w in windows)
+    # Cut into passes: a pass ends when every frame has been covered once.
+    seen, passes = np.zeros(n_frames, dtype=int), 0
+    for frames in windows:
+        assert (seen[frames] == 0).all()  # no frame twice within a pass
+        seen[frames] += 1
+        if seen.all():
+            seen[:], passes = 0, passes + 1
+    assert passes >= 400 // (n_frames // window + 2)
+    phases = {int(w[0]) % window for w in windows if w[0] > 0}
+    assert len(phases) > 1  # the cuts move between passes
+    again = list(frame_windows(n_frames, window, 400, np.random.default_rng(0), "sweep"))
+    assert all(np.array_equal(a, b) for a, b in zip(windows, again, strict=True))
+
+
+def test_frame_windows_refuse_unknown_schedules_and_windows() -> None:
+    with pytest.raises(ValueError, match="random, sweep"):
+        next(frame_windows(10, 4, 5, np.random.default_rng(0), "cyclic"))
+    with pytest.raises(ValueError, match="frame count 10"):
+        next(frame_windows(10, 11, 5, np.random.default_rng(0), "sweep"))
 
 
 def test_losses_have_known_values_and_gradients() -> None:

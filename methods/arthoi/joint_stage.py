@@ -152,7 +152,12 @@ def run_joint_stage(
     from arthoi_bench.methods.arthoi.method import stage1_config, stage2_config
     from arthoi_bench.methods.arthoi.object_gaussians import gaussian_normals
     from arthoi_bench.methods.arthoi.stage1 import CloudTensors, _project, frame_terms, object_frame_loss
-    from arthoi_bench.methods.arthoi.stage2 import HumanLossTensors, Stage2Problem, human_window_loss
+    from arthoi_bench.methods.arthoi.stage2 import (
+        HumanLossTensors,
+        Stage2Problem,
+        frame_windows,
+        human_window_loss,
+    )  # fmt: skip
     from arthoi_bench.render.gaussians import transform_gaussians
 
     s1 = stage1_config(config)
@@ -235,7 +240,10 @@ def run_joint_stage(
     if human is not None and len(human.collision_gaussians):
         collision = torch.as_tensor(human.collision_gaussians)
     history: list[float] = []
-    for iteration in ctx.track(range(config.joint_iterations), "arthoi joint stage"):
+    windows = frame_windows(n_frames, window, config.joint_iterations, rng, config.human_window_schedule)
+    for iteration, frames in ctx.track(
+        enumerate(windows), "arthoi joint stage", total=config.joint_iterations
+    ):
         if human is not None and iteration % config.joint_target_every == 0:
             targets = human_contact_targets(
                 sample, human, cloud, part, current_transforms(), config.backend, config.contact_max_lift_m,
@@ -247,12 +255,11 @@ def run_joint_stage(
                 render_loss=human.render_loss, joint_vertices=human.joint_vertices,
             )  # fmt: skip
             loss_tensors = HumanLossTensors.of(problem)
-        start = int(rng.integers(0, n_frames - window + 1))
-        frames = np.arange(start, start + window)
+        start, stop = int(frames[0]), int(frames[-1]) + 1
         optimiser.zero_grad()
         poses = all_poses()  # (K, T, 4, 4)
         loss = poses.sum() * 0.0
-        for t in np.sort(rng.choice(frames, size=n_render, replace=False)):
+        for t in np.sort(rng.choice(frames, size=min(n_render, len(frames)), replace=False)):
             for k in range(n_parts):
                 means, quats = tensors.means, tensors.quats
                 for j in range(n_parts):  # the other moving parts where they are now
@@ -271,7 +278,7 @@ def run_joint_stage(
             for k in range(n_parts):
                 loss = loss + s1.lambda_s * _smoothness(poses[k, frames], s1.smooth_length_m)
         if human is not None:
-            batch = {n: p[start : start + window] for n, p in body_params.items()}
+            batch = {n: p[start:stop] for n, p in body_params.items()}
             vertices, joints = human.body(batch)
             object_points = object_normals = None
             if collision is not None:
@@ -280,7 +287,7 @@ def run_joint_stage(
                 if s2.collision_signed:
                     object_normals = _posed_points(normals64[collision], labels, poses[:, frames], True)
             loss = loss + human_window_loss(
-                problem, batch, {n: p[start : start + window] for n, p in prior_params.items()}, frames,
+                problem, batch, {n: p[start:stop] for n, p in prior_params.items()}, frames,
                 vertices, joints, s2, loss_tensors, object_points, object_normals,
             )  # fmt: skip
         value = float(loss.detach())

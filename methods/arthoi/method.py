@@ -327,6 +327,11 @@ class ArthoiConfig(StageOptions):
     human_batch_frames: int = field(
         default=16, metadata={"help": "Stage II: consecutive frames per iteration (0: all)"}
     )
+    human_window_schedule: str = field(
+        default="random",
+        metadata={"help": "Stage II (and joint_opt): random (a window start drawn per iteration) or sweep "
+                  "(passes at a random phase, every frame once per pass)"},
+    )  # fmt: skip
     human_gaussians: int = field(default=3000, metadata={"help": "Stage II: Gaussians on the body for L_r^h"})
     human_lr_pose: float = field(
         default=1e-3, metadata={"help": "Stage II: Adam lr of the joint rotations, radians"}
@@ -350,6 +355,11 @@ class ArthoiConfig(StageOptions):
     lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
     lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
+    lambda_r_human: float = field(
+        default=1.0,
+        metadata={"help": "Stage II: weight of L_r^h (per-frame means over the human's box; the paper's "
+                  "sum over pixels is about the box's pixel count times the mean)"},
+    )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
     collision_signed: bool = field(
         default=False,
@@ -417,9 +427,10 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
 
     return Stage2Config(
         iterations=config.human_iterations, batch_frames=config.human_batch_frames,
+        window_schedule=config.human_window_schedule,
         lr_pose=config.human_lr_pose, lr_root=config.human_lr_root, lambda_k=config.lambda_k,
         lambda_p=config.lambda_p, lambda_fs=config.lambda_fs, lambda_s=config.lambda_s_human,
-        lambda_c=config.lambda_c, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
+        lambda_c=config.lambda_c, lambda_r=config.lambda_r_human, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
         collision_signed=config.collision_signed, collision_body=config.collision_body,
         collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m,
         kinematic_surface=config.kinematic_surface, seed=seed,
@@ -823,6 +834,13 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
         raise UserError(
             "arthoi: option collision_signed replaces the paper's L_c, which collision_mesh (on by default) "
             "already replaces; add -o collision_mesh=false to use it"
+        )
+    from arthoi_bench.methods.arthoi.stage2 import WINDOW_SCHEDULES
+
+    if config.human_window_schedule not in WINDOW_SCHEDULES:
+        raise UserError(
+            f"arthoi: option human_window_schedule={config.human_window_schedule!r} is not one of "
+            f"{', '.join(WINDOW_SCHEDULES)}"
         )
     start = time.perf_counter()
     timings: dict[str, float] = {}

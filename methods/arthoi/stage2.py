@@ -22,7 +22,7 @@ camera is static. Tensors are torch float64 unless stated.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -47,6 +47,7 @@ __all__ = [
     "contact_region",
     "derive_contact_targets",
     "foot_sliding_loss",
+    "frame_windows",
     "kinematic_loss",
     "kinematic_surface_loss",
     "lift_contacts",
@@ -442,6 +443,51 @@ def collision_loss_dense(hand_vertices: Tensor, object_points: Tensor, delta_m: 
 
 
 # ------------------------------------------------------------------------------------------ optimisation
+WINDOW_SCHEDULES = ("random", "sweep")
+
+
+def frame_windows(
+    n_frames: int, window: int, iterations: int, rng: np.random.Generator, schedule: str = "random"
+) -> Iterator[np.ndarray]:
+    """The frames of each iteration's window: ``iterations`` runs of consecutive frame indices.
+
+    ``random``: a start drawn uniformly from [0, T − W] per iteration; frame t < W is then in a window with
+    probability (t + 1) / (T − W + 1), so the video's first and last frames get few updates (frame 0 of
+    an 80-frame video, W = 16: about 5 of 300 iterations, a middle frame 74). ``sweep``: passes over the
+    video, each cut into windows of W at a random phase φ ∈ [0, W) (the first window [0, φ), the last
+    the remainder) and visited in random order: every frame is in exactly one window per pass, as in
+    the paper's full batch every frame is in every step.
+
+    Args:
+        n_frames: T.
+        window: W, frames per window (1 ≤ W ≤ T).
+        iterations: how many windows.
+        rng: draws the starts (random) or the phases and orders (sweep).
+        schedule: one of :data:`WINDOW_SCHEDULES`.
+
+    Yields:
+        (n,) int64 consecutive frame indices, 1 ≤ n ≤ W.
+    """
+    if schedule not in WINDOW_SCHEDULES:
+        raise ValueError(f"window_schedule {schedule!r} is not one of {', '.join(WINDOW_SCHEDULES)}")
+    if not 1 <= window <= n_frames:
+        raise ValueError(f"window {window} must be within 1 and the frame count {n_frames}")
+    produced = 0
+    while produced < iterations:
+        if schedule == "random":
+            start = int(rng.integers(0, n_frames - window + 1))
+            yield np.arange(start, start + window)
+            produced += 1
+            continue
+        phase = int(rng.integers(0, window))
+        edges = np.unique(np.concatenate([[0], np.arange(phase, n_frames, window), [n_frames]]))
+        for index in rng.permutation(len(edges) - 1):
+            if produced == iterations:
+                return
+            yield np.arange(edges[index], edges[index + 1])
+            produced += 1
+
+
 @dataclass(frozen=True)
 class Stage2Config:
     """Settings of Stage II (loss weights: the paper's §4 values; λ_r^h = 1).
@@ -453,6 +499,12 @@ class Stage2Config:
 
     iterations: int = field(default=300, metadata={"help": "Stage II Adam iterations"})
     batch_frames: int = field(default=16, metadata={"help": "consecutive frames per iteration (0: all)"})
+    window_schedule: str = field(
+        default="random",
+        metadata={"help": "how the windows are drawn: random (a start drawn uniformly, the video's ends in "
+                  "few windows) or sweep (passes over the video at a random phase: every frame in one "
+                  "window per pass; frame_windows)"},
+    )  # fmt: skip
     lr_pose: float = field(default=1e-3, metadata={"help": "Adam lr of the joint rotations, radians"})
     lr_root: float = field(
         default=1e-3, metadata={"help": "Adam lr of root rotation (rad) and translation (m)"}
@@ -802,15 +854,14 @@ def run_stage2(
     rng = np.random.default_rng(config.seed)
     tensors = HumanLossTensors.of(problem)
     history = []
-    for _ in range(config.iterations):
-        start = int(rng.integers(0, n_frames - window + 1))
-        frames = np.arange(start, start + window)
+    for frames in frame_windows(n_frames, window, config.iterations, rng, config.window_schedule):
+        start, stop = int(frames[0]), int(frames[-1]) + 1
         optimiser.zero_grad()
-        batch = {n: params[n][start : start + window] for n in names}
+        batch = {n: params[n][start:stop] for n in names}
         vertices, joints = problem.body(batch)
         loss = human_window_loss(
-            problem, batch, {n: prior[n][start : start + window] for n in names}, frames, vertices, joints,
-            config, tensors,
+            problem, batch, {n: prior[n][start:stop] for n in names}, frames, vertices, joints, config,
+            tensors,
         )  # fmt: skip
         loss.backward()
         optimiser.step()
