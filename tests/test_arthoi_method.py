@@ -17,6 +17,7 @@ from arthoi_bench.datasets.synth_artic import SyntheticSet
 from arthoi_bench.datasets.synth_artic.generator import SynthConfig, generate_set
 from arthoi_bench.methods.arthoi.method import SPEC as ARTHOI
 from arthoi_bench.methods.arthoi.method import stage1_config
+from arthoi_bench.methods.arthoi.stage2 import Stage2Config
 from arthoi_bench.methods.baselines.rigid import SPEC as RIGID
 from arthoi_bench.metrics.articulation import ROTATION_ERROR
 from arthoi_bench.runner import Context
@@ -101,10 +102,15 @@ def test_ablations_set_the_intended_flags() -> None:
     custom_2 = stage2_config(ARTHOI.resolve_config(None, {**options, "kinematic_surface": "true"}), seed=0)
     assert (custom_2.lr_pose, custom_2.lr_root, custom_2.contact_max_lift_m) == (0.004, 0.002, 0.25)
     assert custom_2.kinematic_surface and not stage2_config(ARTHOI.resolve_config(), seed=0).kinematic_surface
-    swept = stage2_config(
-        ARTHOI.resolve_config(None, {"human_window_schedule": "sweep", "lambda_r_human": "1e5"}), seed=0
+    # The method sweeps the windows and weighs L_r^h as a pixel sum over a 1e5-pixel box (measured,
+    # docs/arthoi.md); Stage2Config keeps the paper's plain form.
+    default_2 = stage2_config(ARTHOI.resolve_config(), seed=0)
+    assert (default_2.window_schedule, default_2.lambda_r) == ("sweep", 1e5)
+    assert (Stage2Config().window_schedule, Stage2Config().lambda_r) == ("random", 1.0)
+    plain = stage2_config(
+        ARTHOI.resolve_config(None, {"human_window_schedule": "random", "lambda_r_human": "1"}), seed=0
     )
-    assert (swept.window_schedule, swept.lambda_r) == ("sweep", 1e5)
+    assert (plain.window_schedule, plain.lambda_r) == ("random", 1.0)
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 

@@ -146,6 +146,40 @@ def test_frame_windows_refuse_unknown_schedules_and_windows() -> None:
         next(frame_windows(10, 11, 5, np.random.default_rng(0), "sweep"))
 
 
+def test_render_term_enters_the_window_loss_with_its_weight() -> None:
+    """λ_r multiplies L_r^h and nothing else (the method sets it; Stage2Config keeps the paper's 1)."""
+    from arthoi_bench.methods.arthoi.stage2 import (
+        HumanLossTensors,
+        Stage2Config,
+        human_window_loss,
+    )  # fmt: skip
+
+    targets = _wrist_targets(np.arange(6, 14), 0.4)
+    calls: list[list[int]] = []
+
+    def render_loss(vertices: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        calls.append(frames.tolist())
+        return vertices[:, WRIST, 0].mean() * 0.0 + 0.25
+
+    problem = dataclasses.replace(_problem(targets), render_loss=render_loss)
+    prior = {k: torch.as_tensor(v) for k, v in _toy_prior(20).items()}
+    frames = np.arange(4, 12)
+    batch = {k: v[4:12].clone() for k, v in prior.items()}
+    joints, vertices = _toy_body(batch)
+
+    def value(config: Stage2Config) -> float:
+        loss = human_window_loss(
+            problem, batch, {k: v[4:12] for k, v in prior.items()}, frames, vertices, joints, config,
+            HumanLossTensors.of(problem),
+        )  # fmt: skip
+        return float(loss)
+
+    base = value(Stage2Config(use_Lr=False))
+    assert value(Stage2Config()) == pytest.approx(base + 0.25)
+    assert value(Stage2Config(lambda_r=1e5)) == pytest.approx(base + 0.25e5)
+    assert calls[-1] == frames.tolist()
+
+
 def test_losses_have_known_values_and_gradients() -> None:
     joints = torch.zeros(3, 2, 3, dtype=torch.float64, requires_grad=True)
     targets = torch.tensor([[0.0, 0.0, 1.0], [0.0, 2.0, 0.0]], dtype=torch.float64)

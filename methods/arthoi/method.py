@@ -328,9 +328,9 @@ class ArthoiConfig(StageOptions):
         default=16, metadata={"help": "Stage II: consecutive frames per iteration (0: all)"}
     )
     human_window_schedule: str = field(
-        default="random",
-        metadata={"help": "Stage II (and joint_opt): random (a window start drawn per iteration) or sweep "
-                  "(passes at a random phase, every frame once per pass)"},
+        default="sweep",
+        metadata={"help": "Stage II (and joint_opt): sweep (passes at a random phase, every frame once per "
+                  "pass) or random (a window start drawn per iteration: the video's ends in few windows)"},
     )  # fmt: skip
     human_gaussians: int = field(default=3000, metadata={"help": "Stage II: Gaussians on the body for L_r^h"})
     human_lr_pose: float = field(
@@ -356,9 +356,9 @@ class ArthoiConfig(StageOptions):
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
     lambda_s_human: float = field(default=1e4, metadata={"help": "Stage II: weight λ_s of the smoothness"})
     lambda_r_human: float = field(
-        default=1.0,
-        metadata={"help": "Stage II: weight of L_r^h (per-frame means over the human's box; the paper's "
-                  "sum over pixels is about the box's pixel count times the mean)"},
+        default=1e5,
+        metadata={"help": "Stage II: weight of L_r^h, a per-frame mean over the human's box (the paper's "
+                  "sum over pixels, made independent of the resolution: a box of 1e5 pixels)"},
     )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "Stage II: use the kinematic loss L_k"})
     collision_signed: bool = field(
