@@ -137,6 +137,9 @@ def test_frame_windows_sweep_puts_every_frame_in_one_window_per_pass() -> None:
     assert len(phases) > 1  # the cuts move between passes
     again = list(frame_windows(n_frames, window, 400, np.random.default_rng(0), "sweep"))
     assert all(np.array_equal(a, b) for a, b in zip(windows, again, strict=True))
+    # A window as long as the video is the full batch, every time.
+    whole = list(frame_windows(12, 12, 5, np.random.default_rng(0), "sweep"))
+    assert all(np.array_equal(w, np.arange(12)) for w in whole) and len(whole) == 5
 
 
 def test_frame_windows_refuse_unknown_schedules_and_windows() -> None:

@@ -456,7 +456,7 @@ def frame_windows(
     an 80-frame video, W = 16: about 5 of 300 iterations, a middle frame 74). ``sweep``: passes over the
     video, each cut into windows of W at a random phase φ ∈ [0, W) (the first window [0, φ), the last
     the remainder) and visited in random order: every frame is in exactly one window per pass, as in
-    the paper's full batch every frame is in every step.
+    the paper's full batch every frame is in every step (W = T: every window is the whole video).
 
     Args:
         n_frames: T.
@@ -479,7 +479,7 @@ def frame_windows(
             yield np.arange(start, start + window)
             produced += 1
             continue
-        phase = int(rng.integers(0, window))
+        phase = int(rng.integers(0, window)) if window < n_frames else 0  # W = T: the full batch
         edges = np.unique(np.concatenate([[0], np.arange(phase, n_frames, window), [n_frames]]))
         for index in rng.permutation(len(edges) - 1):
             if produced == iterations:
@@ -493,8 +493,9 @@ class Stage2Config:
     """Settings of Stage II (loss weights: the paper's §4 values; λ_r^h = 1).
 
     The paper runs 1000 full-batch iterations on a GPU. On a CPU each iteration here is one window of
-    ``batch_frames`` consecutive frames (drawn with the run's seed), so the body model is evaluated on a
-    fraction of the video per step; the windows cover every frame many times over.
+    ``batch_frames`` consecutive frames (drawn with the run's seed as ``window_schedule`` says,
+    :func:`frame_windows`), so the body model is evaluated on a fraction of the video per step; the
+    windows cover every frame many times over.
     """
 
     iterations: int = field(default=300, metadata={"help": "Stage II Adam iterations"})
