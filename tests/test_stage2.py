@@ -151,11 +151,7 @@ def test_frame_windows_refuse_unknown_schedules_and_windows() -> None:
 
 def test_render_term_enters_the_window_loss_with_its_weight() -> None:
     """λ_r multiplies L_r^h and nothing else (the method sets it; Stage2Config keeps the paper's 1)."""
-    from arthoi_bench.methods.arthoi.stage2 import (
-        HumanLossTensors,
-        Stage2Config,
-        human_window_loss,
-    )  # fmt: skip
+    from arthoi_bench.methods.arthoi.stage2 import HumanLossTensors, Stage2Config, human_window_loss
 
     targets = _wrist_targets(np.arange(6, 14), 0.4)
     calls: list[list[int]] = []

@@ -157,7 +157,7 @@ def run_joint_stage(
         Stage2Problem,
         frame_windows,
         human_window_loss,
-    )  # fmt: skip
+    )
     from arthoi_bench.render.gaussians import transform_gaussians
 
     s1 = stage1_config(config)
