@@ -472,13 +472,13 @@ def frame_windows(
         raise ValueError(f"window_schedule {schedule!r} is not one of {', '.join(WINDOW_SCHEDULES)}")
     if not 1 <= window <= n_frames:
         raise ValueError(f"window {window} must be within 1 and the frame count {n_frames}")
-    produced = 0
-    while produced < iterations:
-        if schedule == "random":
+    if schedule == "random":
+        for _ in range(iterations):
             start = int(rng.integers(0, n_frames - window + 1))
             yield np.arange(start, start + window)
-            produced += 1
-            continue
+        return
+    produced = 0
+    while produced < iterations:
         phase = int(rng.integers(0, window)) if window < n_frames else 0  # W = T: the full batch
         edges = np.unique(np.concatenate([[0], np.arange(phase, n_frames, window), [n_frames]]))
         for index in rng.permutation(len(edges) - 1):
