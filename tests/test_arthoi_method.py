@@ -111,6 +111,11 @@ def test_ablations_set_the_intended_flags() -> None:
         ARTHOI.resolve_config(None, {"human_window_schedule": "random", "lambda_r_human": "1"}), seed=0
     )
     assert (plain.window_schedule, plain.lambda_r) == ("random", 1.0)
+    # The free hand's targets go (a hand 0.2 m behind the nearest; measured, docs/arthoi.md); the paper's
+    # Stage2Config keeps every target, and 0 switches it off.
+    assert default_2.contact_hand_margin_m == 0.2 and Stage2Config().contact_hand_margin_m == 0.0
+    off = stage2_config(ARTHOI.resolve_config(None, {"contact_hand_margin_m": "0"}), seed=0)
+    assert off.contact_hand_margin_m == 0.0
     assert ARTHOI.capabilities == frozenset({"HOI", "RGB", "Art", "Phy", "ZS"})
     assert not ARTHOI.uses_ground_truth and not RIGID.uses_ground_truth
 

@@ -528,6 +528,72 @@ def test_derive_contact_targets_drops_a_hand_far_in_front_of_its_target() -> Non
     np.testing.assert_allclose(from_skin.targets, every.targets[every.joints == 4])
 
 
+def test_touching_hands_drops_the_hand_far_behind_the_nearest_per_contact_interval() -> None:
+    """Two contact intervals: in the first the left hand's targets lie 0.6 m beyond the right's, in the
+    second both hands lift alike (a box held in both): only the first interval's left targets go."""
+    from arthoi_bench.methods.arthoi.stage2 import touching_hands
+
+    active = np.zeros(12, bool)
+    active[1:5] = True
+    active[7:11] = True
+    frames = np.array([1, 1, 2, 2, 3, 4, 7, 7, 8, 8, 10])
+    hands = np.array([0, 1, 0, 1, 1, 0, 0, 1, 0, 1, 1])
+    lifts = np.array([0.70, 0.10, 0.72, 0.12, 0.11, 0.05, 0.20, 0.25, 0.22, 0.30, 0.28])
+    keep = touching_hands(frames, hands, lifts, active, margin_m=0.2)
+    # Interval 1: left median 0.70 (0.70, 0.72, 0.05), right 0.11: the left goes, its close target too.
+    np.testing.assert_array_equal(keep, [False, True, False, True, True, False] + [True] * 5)
+    # A shared offset along the ray (both hands 0.5 m farther) changes nothing.
+    np.testing.assert_array_equal(touching_hands(frames, hands, lifts + 0.5, active, 0.2), keep)
+    # A margin above the 0.59-m gap, or none, keeps everything; one hand alone is always kept.
+    assert touching_hands(frames, hands, lifts, active, 0.6).all()
+    assert touching_hands(frames, hands, lifts, active, 0.0).all()
+    alone = hands == 1
+    assert touching_hands(frames[alone], hands[alone], lifts[alone] + 3.0, active, 0.2).all()
+    assert touching_hands(frames[:0], hands[:0], lifts[:0], active, 0.2).shape == (0,)
+
+
+def test_derive_contact_targets_drops_the_free_hand_by_comparison() -> None:
+    """The free hand (joint 4) 0.6 m in front of the door, the touching hand (3) 5 cm: with
+    ``hand_margin_m`` the free hand loses its targets, measured from the joints or from the skin."""
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    n_frames, height, width = 5, 96, 128
+    transforms = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.2, 0.0, 1.0]), a)
+                           for a in np.radians([0.0, 2.0, 4.0, 6.0, 8.0])])[None]  # fmt: skip
+    xs = np.linspace(-0.2, 0.2, 41)
+    gx, gy = np.meshgrid(xs, xs)
+    door = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.0)])
+    joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))
+    joints[:, 3] = [0.05, 0.0, 0.95]
+    joints[:, 4] = [-0.04, 0.02, 0.4]  # another pixel over the door, 0.6 m in front of it
+    silhouette = np.zeros((n_frames, height, width), bool)
+    silhouette[:, 20:76, 40:88] = True
+    human = np.zeros_like(silhouette)
+    human[:, 30:70, 40:88] = True
+
+    def dynamic(t: int) -> np.ndarray:
+        T = transforms[0, t]
+        return door @ T[:3, :3].T + T[:3, 3]
+
+    hands = np.array([3, 4])
+    args = (joints, human, silhouette & ~human, silhouette, dynamic, transforms, K, np.eye(4), hands)
+    every = derive_contact_targets(*args)
+    assert set(every.joints.tolist()) == {3, 4}
+    one_hand = {3: 1, 4: 0}
+    kept = derive_contact_targets(*args, hand_of=one_hand, hand_margin_m=0.2)
+    assert kept.joints.tolist() == [3] * n_frames
+    np.testing.assert_allclose(kept.targets, every.targets[every.joints == 3])
+    # Joints 3 and 4 on the same hand: nothing to compare, nothing dropped.
+    same = derive_contact_targets(*args, hand_of={3: 1, 4: 1}, hand_margin_m=0.2)
+    np.testing.assert_array_equal(same.joints, every.joints)
+    skin = np.stack([joints[:, 3] + [0.0, 0.0, -0.7], joints[:, 4] + [0.0, 0.0, 0.58]], axis=1)  # (T, 2, 3)
+    flipped = derive_contact_targets(*args, lift_from=(skin, {3: [0], 4: [1]}), hand_of=one_hand,
+                                     hand_margin_m=0.2)  # fmt: skip
+    assert flipped.joints.tolist() == [4] * n_frames
+    with pytest.raises(ValueError, match="hand_of"):
+        derive_contact_targets(*args, hand_margin_m=0.2)
+
+
 def test_posed_surface_moves_points_and_normals_with_their_part() -> None:
     """Part 1 turned 90° about z through the origin in frame 1: its point and normal turn, the base's stay."""
     from types import SimpleNamespace

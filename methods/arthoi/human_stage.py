@@ -43,14 +43,16 @@ if TYPE_CHECKING:
     from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
 
 __all__ = [
-    "HAND_JOINTS", "HumanSetup", "HumanStageOutput", "differentiable_body", "human_contact_targets",
-    "object_collider", "prepare_human", "run_human_stage",
+    "HAND_JOINTS", "HAND_OF_JOINT", "HumanSetup", "HumanStageOutput", "differentiable_body",
+    "human_contact_targets", "object_collider", "prepare_human", "run_human_stage",
 ]  # fmt: skip
 
 #: Joints that may touch the object (canonical indices).
 HAND_JOINTS: tuple[int, ...] = tuple(
     JOINT_INDEX[name] for name in ("left_wrist", "right_wrist", "left_middle1", "right_middle1")
 )
+#: Each of :data:`HAND_JOINTS` → its hand: 0 left, 1 right.
+HAND_OF_JOINT: dict[int, int] = {j: int(CANONICAL_JOINTS[j].startswith("right_")) for j in HAND_JOINTS}
 
 
 @dataclass(frozen=True)
@@ -291,12 +293,14 @@ def human_contact_targets(
     backend: str = "auto",
     max_lift_m: float = 0.0,
     lift_from_hand: bool = False,
+    hand_margin_m: float = 0.0,
 ) -> ContactTargets:
     """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I).
 
     ``max_lift_m``: largest distance from a prior joint (with ``lift_from_hand``: from the nearest vertex
-    of its hand) to its target, metres (≤ 0: no limit;
-    :func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`).
+    of its hand) to its target, metres (≤ 0: no limit); ``hand_margin_m``: per contact interval, a hand
+    whose median such distance exceeds the other hand's by more than this loses its targets, metres (≤ 0:
+    off; :func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`).
     """
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
 
@@ -308,6 +312,7 @@ def human_contact_targets(
         np.asarray(part_transforms)[1:], camera.K, camera.world2cam, np.asarray(HAND_JOINTS),
         max_lift_m=max_lift_m,
         lift_from=(setup.prior_vertices, setup.joint_vertices) if lift_from_hand else None,
+        hand_of=HAND_OF_JOINT, hand_margin_m=hand_margin_m,
     )  # fmt: skip
 
 
@@ -380,7 +385,8 @@ def run_human_stage(
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(
-        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m, config.kinematic_surface
+        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m, config.kinematic_surface,
+        config.contact_hand_margin_m,
     )
     collision = normals = surface = surface_normals = collider = None
     if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used

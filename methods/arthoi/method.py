@@ -346,6 +346,12 @@ class ArthoiConfig(StageOptions):
                   "kinematic_surface: from the nearest vertex of its hand) is dropped, metres (≤ 0: none; "
                   "docs/arthoi.md)"},
     )  # fmt: skip
+    contact_hand_margin_m: float = field(
+        default=0.2,
+        metadata={"help": "Stage II: per contact interval, the targets of a hand whose median distance to "
+                  "its targets exceeds the other hand's by more than this are dropped (the free hand), "
+                  "metres (≤ 0: none, as the paper; docs/arthoi.md)"},
+    )  # fmt: skip
     kinematic_surface: bool = field(
         default=False,
         metadata={"help": "Stage II: L_k pulls the nearest vertex of the joint's hand to each contact "
@@ -433,7 +439,8 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         lambda_c=config.lambda_c, lambda_r=config.lambda_r_human, use_Lk=config.use_Lk, use_Ls=config.use_Ls,
         collision_signed=config.collision_signed, collision_body=config.collision_body,
         collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m,
-        kinematic_surface=config.kinematic_surface, seed=seed,
+        contact_hand_margin_m=config.contact_hand_margin_m, kinematic_surface=config.kinematic_surface,
+        seed=seed,
     )  # fmt: skip
 
 

@@ -54,6 +54,7 @@ __all__ = [
     "prior_loss",
     "run_stage2",
     "smoothness_loss",
+    "touching_hands",
 ]
 
 
@@ -234,6 +235,49 @@ def lift_contacts(
         targets[i] = gaussians_world[chosen] + offset_m * ray / np.linalg.norm(ray)
         found[i] = True
     return targets, found
+
+
+def touching_hands(
+    frames: np.ndarray, hands: np.ndarray, lifts: np.ndarray, active: np.ndarray, margin_m: float
+) -> np.ndarray:
+    """Which contact targets belong to a touching hand: per contact interval, hands far behind the nearest.
+
+    Within each run of active frames, a hand's lift is the median distance from its prior joints to their
+    targets there. The hand with the smallest lift touches; another hand's targets in that run are kept
+    only when its lift is at most ``margin_m`` more than that (two hands on one part, as when lifting a
+    box, lift alike). The free hand of a one-handed push projects into the contact region wherever it
+    passes in front of the object, and its targets lie on the surface behind it: its lift exceeds the
+    touching hand's by about the depth between them, while an error the prior shares between both hands
+    (depth along the camera ray) leaves the difference alone.
+
+    Args:
+        frames: (n,) int frame of each target.
+        hands: (n,) int hand of each target's joint (any labels, e.g. 0 left, 1 right).
+        lifts: (n,) distance from each target's prior joint (or hand) to the target, metres.
+        active: (T,) bool contact frames (:func:`contact_frames`); every target's frame is active.
+        margin_m: how much farther than the nearest hand's a hand's median lift may be, metres (≤ 0:
+            every target is kept).
+
+    Returns:
+        (n,) bool, True for the targets kept.
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    hands = np.asarray(hands, dtype=np.int64)
+    lifts = np.asarray(lifts, dtype=np.float64)
+    keep = np.ones(len(frames), dtype=bool)
+    if margin_m <= 0 or len(frames) == 0:
+        return keep
+    for start, end in contact_intervals(np.asarray(active, dtype=bool), min_length=1):
+        inside = (frames >= start) & (frames < end)
+        present = np.unique(hands[inside])
+        if len(present) < 2:
+            continue
+        median = {int(h): float(np.median(lifts[inside & (hands == h)])) for h in present}
+        nearest = min(median.values())
+        for hand, lift in median.items():
+            if lift > nearest + margin_m:
+                keep[inside & (hands == hand)] = False
+    return keep
 
 
 def contact_intervals(contacts: np.ndarray, min_length: int = 2) -> list[tuple[int, int]]:
@@ -560,6 +604,12 @@ class Stage2Config:
                   "(≤ 0: none; stands in for the joint confidence a prior file does not carry; the callers "
                   "measure it from the hand's nearest vertex with kinematic_surface)"},
     )  # fmt: skip
+    contact_hand_margin_m: float = field(
+        default=0.0,
+        metadata={"help": "per contact interval, the targets of a hand whose median distance to its targets "
+                  "exceeds the nearest hand's by more than this are dropped (the free hand), metres (≤ 0: "
+                  "none; touching_hands)"},
+    )  # fmt: skip
     kinematic_surface: bool = field(
         default=False,
         metadata={"help": "L_k pulls the nearest vertex of the joint's hand to each target, not the joint "
@@ -602,6 +652,8 @@ def derive_contact_targets(
     offset_m: float = 0.01,
     max_lift_m: float = 0.0,
     lift_from: tuple[np.ndarray, Mapping[int, np.ndarray]] | None = None,
+    hand_of: Mapping[int, int] | None = None,
+    hand_margin_m: float = 0.0,
 ) -> ContactTargets:
     """Steps 1–4 of the paper's Stage II over a video.
 
@@ -611,6 +663,8 @@ def derive_contact_targets(
     reaching hand before it arrives) projects into it too; its target then lies on the surface far
     behind it, and pulling it there drags the body away from the prior. With ``lift_from`` the distance
     is measured from the nearest vertex of the joint's hand instead (what ``kinematic_surface`` pulls).
+    ``hand_margin_m`` drops such a hand by comparison instead: per contact interval, the targets of a hand
+    whose median lift exceeds the nearest hand's by more than that (:func:`touching_hands`).
 
     Args:
         prior_joints: (T, J, 3) the prior's joints, world metres.
@@ -625,15 +679,23 @@ def derive_contact_targets(
         k_neighbours: image-space neighbours of the lifting step.
         offset_m: the lifting step's offset toward the camera, metres.
         max_lift_m: largest distance from a prior joint to its target, metres (≤ 0: no limit).
-        lift_from: ``(prior_vertices (T, V, 3), joint → (C,) hand vertices)``: ``max_lift_m`` is measured
-            from the nearest of the joint's hand vertices of the prior; None: from the joint.
+        lift_from: ``(prior_vertices (T, V, 3), joint → (C,) hand vertices)``: ``max_lift_m`` and
+            ``hand_margin_m`` are measured from the nearest of the joint's hand vertices of the prior; None:
+            from the joint.
+        hand_of: each candidate joint → its hand (any int label); needed when ``hand_margin_m`` > 0.
+        hand_margin_m: see :func:`touching_hands`, metres (≤ 0: off).
 
     Returns:
-        The targets (joints without a dynamic Gaussian nearby, or farther than ``max_lift_m`` from it,
-        are dropped).
+        The targets (joints without a dynamic Gaussian nearby, farther than ``max_lift_m`` from it, or of
+        a hand ``hand_margin_m`` behind the nearest, are dropped).
+
+    Raises:
+        ValueError: ``hand_margin_m`` > 0 without a hand for every candidate in ``hand_of``.
     """
+    if hand_margin_m > 0 and (hand_of is None or any(int(j) not in hand_of for j in candidates)):
+        raise ValueError("derive_contact_targets: hand_margin_m needs hand_of for every candidate joint")
     active = contact_frames(part_transforms)
-    frames, joints, targets = [], [], []
+    frames, joints, targets, lifts = [], [], [], []
     for t in np.flatnonzero(active):
         region = contact_region(human_masks[t], object_silhouettes[t], object_masks[t])
         if not region.any():
@@ -643,24 +705,28 @@ def derive_contact_targets(
         if len(kept) == 0:
             continue
         lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
+        if lift_from is None:
+            lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
+        else:
+            vertices, hands = lift_from
+            lift = np.array([
+                np.linalg.norm(vertices[t, hands[int(j)]] - point, axis=1).min()
+                for j, point in zip(kept, lifted, strict=True)
+            ])  # fmt: skip
         if max_lift_m > 0:
-            if lift_from is None:
-                lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
-            else:
-                vertices, hands = lift_from
-                lift = np.array([
-                    np.linalg.norm(vertices[t, hands[int(j)]] - point, axis=1).min()
-                    for j, point in zip(kept, lifted, strict=True)
-                ])  # fmt: skip
             found &= lift <= max_lift_m  # NaN (not found) compares False
-        for j, target in zip(kept[found], lifted[found], strict=True):
+        for j, target, distance in zip(kept[found], lifted[found], lift[found], strict=True):
             frames.append(int(t))
             joints.append(int(j))
             targets.append(target)
-    return ContactTargets(
-        np.asarray(frames, dtype=np.int64), np.asarray(joints, dtype=np.int64),
-        np.asarray(targets, dtype=np.float64).reshape(-1, 3), active,
-    )  # fmt: skip
+            lifts.append(float(distance))
+    frames_arr, joints_arr = np.asarray(frames, dtype=np.int64), np.asarray(joints, dtype=np.int64)
+    targets_arr = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+    if hand_margin_m > 0 and len(frames_arr):
+        hands_arr = np.array([hand_of[int(j)] for j in joints_arr], dtype=np.int64)
+        keep = touching_hands(frames_arr, hands_arr, np.asarray(lifts), active, hand_margin_m)
+        frames_arr, joints_arr, targets_arr = frames_arr[keep], joints_arr[keep], targets_arr[keep]
+    return ContactTargets(frames_arr, joints_arr, targets_arr, active)
 
 
 @dataclass(frozen=True)
