@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -490,28 +491,38 @@ def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:
         assert np.linalg.norm(surface - target, axis=1).min() < 0.011  # on the door, 1 cm toward the camera
 
 
-def test_derive_contact_targets_drops_a_hand_far_in_front_of_its_target() -> None:
-    """Two hands on one viewing ray over the door: the one 0.65 m in front of it goes with ``max_lift_m``."""
-    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+def _turning_door(n_frames: int) -> tuple[np.ndarray, Callable[[int], np.ndarray], np.ndarray]:
+    """A 0.4-m door sheet at z = 1 m turning 2° per frame about a vertical hinge at x = −0.2 m.
 
-    n_frames, height, width = 5, 96, 128
+    Returns its (1, T, 4, 4) transforms, t ↦ its (1681, 3) points at frame t, and (T, 96, 128) bool
+    silhouettes (a fixed box over it).
+    """
     transforms = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.2, 0.0, 1.0]), a)
-                           for a in np.radians([0.0, 2.0, 4.0, 6.0, 8.0])])[None]  # fmt: skip
+                           for a in np.radians(2.0 * np.arange(n_frames))])[None]  # fmt: skip
     xs = np.linspace(-0.2, 0.2, 41)
     gx, gy = np.meshgrid(xs, xs)
     door = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.0)])
-    joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))
-    joints[:, 3] = [0.05, 0.0, 0.95]  # 5 cm in front of the door
-    joints[:, 4] = joints[:, 3] * (0.3 / 0.95)  # the same pixel, 0.65 m nearer the camera
-    silhouette = np.zeros((n_frames, height, width), bool)
-    silhouette[:, 20:76, 40:88] = True
-    human = np.zeros_like(silhouette)
-    human[:, 40:60, 60:80] = True
 
     def dynamic(t: int) -> np.ndarray:
         T = transforms[0, t]
         return door @ T[:3, :3].T + T[:3, 3]
 
+    silhouette = np.zeros((n_frames, 96, 128), bool)
+    silhouette[:, 20:76, 40:88] = True
+    return transforms, dynamic, silhouette
+
+
+def test_derive_contact_targets_drops_a_hand_far_in_front_of_its_target() -> None:
+    """Two hands on one viewing ray over the door: the one 0.65 m in front of it goes with ``max_lift_m``."""
+    from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
+
+    n_frames = 5
+    transforms, dynamic, silhouette = _turning_door(n_frames)
+    joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))
+    joints[:, 3] = [0.05, 0.0, 0.95]  # 5 cm in front of the door
+    joints[:, 4] = joints[:, 3] * (0.3 / 0.95)  # the same pixel, 0.65 m nearer the camera
+    human = np.zeros_like(silhouette)
+    human[:, 40:60, 60:80] = True
     hands = np.array([3, 4])
     args = (joints, human, silhouette & ~human, silhouette, dynamic, transforms, K, np.eye(4), hands)
     every = derive_contact_targets(*args)
@@ -557,24 +568,13 @@ def test_derive_contact_targets_drops_the_free_hand_by_comparison() -> None:
     ``hand_margin_m`` the free hand loses its targets, measured from the joints or from the skin."""
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
 
-    n_frames, height, width = 5, 96, 128
-    transforms = np.stack([revolute_transform(np.array([0.0, 1.0, 0.0]), np.array([-0.2, 0.0, 1.0]), a)
-                           for a in np.radians([0.0, 2.0, 4.0, 6.0, 8.0])])[None]  # fmt: skip
-    xs = np.linspace(-0.2, 0.2, 41)
-    gx, gy = np.meshgrid(xs, xs)
-    door = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, 1.0)])
+    n_frames = 5
+    transforms, dynamic, silhouette = _turning_door(n_frames)
     joints = np.tile([0.5, 0.5, 2.0], (n_frames, 5, 1))
     joints[:, 3] = [0.05, 0.0, 0.95]
     joints[:, 4] = [-0.04, 0.02, 0.4]  # another pixel over the door, 0.6 m in front of it
-    silhouette = np.zeros((n_frames, height, width), bool)
-    silhouette[:, 20:76, 40:88] = True
     human = np.zeros_like(silhouette)
     human[:, 30:70, 40:88] = True
-
-    def dynamic(t: int) -> np.ndarray:
-        T = transforms[0, t]
-        return door @ T[:3, :3].T + T[:3, 3]
-
     hands = np.array([3, 4])
     args = (joints, human, silhouette & ~human, silhouette, dynamic, transforms, K, np.eye(4), hands)
     every = derive_contact_targets(*args)

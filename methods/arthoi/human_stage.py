@@ -215,9 +215,7 @@ def prepare_human(
     camera = sample.camera
     sets = model.vertex_sets()
     hands = np.concatenate([sets["left_hand"], sets["right_hand"]])
-    joint_vertices = {
-        j: sets["left_hand" if CANONICAL_JOINTS[j].startswith("left_") else "right_hand"] for j in HAND_JOINTS
-    }
+    joint_vertices = {j: sets[("left_hand", "right_hand")[HAND_OF_JOINT[j]]] for j in HAND_JOINTS}
     others = np.setdiff1d(np.arange(np.asarray(vertices).shape[1]), hands)
     feet = {"left_foot": sets["left_foot"], "right_foot": sets["right_foot"]}
     foot_contacts = None
@@ -385,8 +383,8 @@ def run_human_stage(
     part = np.asarray(part_of_gaussian, dtype=np.int64)
     transforms = np.asarray(part_transforms)
     targets = human_contact_targets(
-        sample, setup, cloud, part, transforms, backend, config.contact_max_lift_m, config.kinematic_surface,
-        config.contact_hand_margin_m,
+        sample, setup, cloud, part, transforms, backend, max_lift_m=config.contact_max_lift_m,
+        lift_from_hand=config.kinematic_surface, hand_margin_m=config.contact_hand_margin_m,
     )
     collision = normals = surface = surface_normals = collider = None
     if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used

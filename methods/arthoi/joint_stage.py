@@ -246,8 +246,9 @@ def run_joint_stage(
     ):
         if human is not None and iteration % config.joint_target_every == 0:
             targets = human_contact_targets(
-                sample, human, cloud, part, current_transforms(), config.backend, config.contact_max_lift_m,
-                config.kinematic_surface, config.contact_hand_margin_m,
+                sample, human, cloud, part, current_transforms(), config.backend,
+                max_lift_m=config.contact_max_lift_m, lift_from_hand=config.kinematic_surface,
+                hand_margin_m=config.contact_hand_margin_m,
             )
             problem = Stage2Problem(
                 body=human.body, prior=sample.pose_prior.params, root_names=human.root_names, targets=targets,

@@ -705,14 +705,16 @@ def derive_contact_targets(
         if len(kept) == 0:
             continue
         lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
-        if lift_from is None:
-            lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
-        else:
-            vertices, hands = lift_from
-            lift = np.array([
-                np.linalg.norm(vertices[t, hands[int(j)]] - point, axis=1).min()
-                for j, point in zip(kept, lifted, strict=True)
-            ])  # fmt: skip
+        lift = np.full(len(kept), np.nan)  # read only by the two filters
+        if max_lift_m > 0 or hand_margin_m > 0:
+            if lift_from is None:
+                lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
+            else:
+                vertices, hands = lift_from
+                lift = np.array([
+                    np.linalg.norm(vertices[t, hands[int(j)]] - point, axis=1).min()
+                    for j, point in zip(kept, lifted, strict=True)
+                ])  # fmt: skip
         if max_lift_m > 0:
             found &= lift <= max_lift_m  # NaN (not found) compares False
         for j, target, distance in zip(kept[found], lifted[found], lift[found], strict=True):
