@@ -94,6 +94,17 @@ def test_ablations_set_the_intended_flags() -> None:
     options = {"joint_prior_margin_m": "0.05", "min_part_tracks": "0"}
     custom = stage1_config(ARTHOI.resolve_config(None, options))
     assert (custom.joint_prior_margin_m, custom.min_part_tracks) == (0.05, 0)
+    # The joint type is read from the prompt by default; set by name it is taken as given.
+    default = ARTHOI.resolve_config()
+    assert default.joint_type == "prompt"
+    assert stage1_config(default, "The person is opening the drawer.").joint_type == "prismatic"
+    assert stage1_config(default, "The person is opening the door.").joint_type == "revolute"
+    assert stage1_config(default, "The person is opening the cabinet.").joint_type == "auto"
+    assert stage1_config(default).joint_type == "auto"  # no prompt
+    auto = ARTHOI.resolve_config(None, {"joint_type": "auto"})
+    assert stage1_config(auto, "The person is opening the drawer.").joint_type == "auto"
+    with pytest.raises(ValueError, match="joint_type: 'slider'"):
+        stage1_config(ARTHOI.resolve_config(None, {"joint_type": "slider"}), "A drawer slides open.")
     # Stage II's mesh collision is on by default and reaches Stage2Config when switched off.
     assert stage2_config(ARTHOI.resolve_config(), seed=0).collision_mesh
     assert not stage2_config(ARTHOI.resolve_config(None, {"collision_mesh": "false"}), seed=0).collision_mesh

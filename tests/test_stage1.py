@@ -12,7 +12,13 @@ import torch
 from arthoi_bench.api import Camera
 from arthoi_bench.geometry.rotations import axis_angle_to_matrix, geodesic_angle, revolute_transform
 from arthoi_bench.methods.arthoi.object_gaussians import GaussianCloud
-from arthoi_bench.methods.arthoi.stage1 import Stage1Config, pose_from_increment, run_stage1, warm_start
+from arthoi_bench.methods.arthoi.stage1 import (
+    Stage1Config,
+    Stage1Result,
+    pose_from_increment,
+    run_stage1,
+    warm_start,
+)
 from arthoi_bench.render.gaussians import rasterize, transform_gaussians
 from arthoi_bench.render.raycast import look_at
 
@@ -1211,3 +1217,72 @@ def test_a_sliding_part_whose_estimate_turns_is_put_onto_its_slide(drawer_scene)
     # in this 64 × 48 scene (0.6 px) gains an IoU of 0.018 only, under relocalise_min_gain.
     np.testing.assert_allclose(poses[4:6, 0, 3], gt[4:6, 0, 3], atol=0.005)
     assert np.linalg.norm(poses[-1, :3, 3] - gt[-1, :3, 3]) < 0.025
+
+
+@pytest.mark.parametrize(
+    ("prompt", "joint"),
+    [
+        ("The person is opening the drawer.", "prismatic"),
+        ("A drawer slides open.", "prismatic"),
+        ("A sliding cabinet door opens.", "prismatic"),  # the motion word decides, whatever slides
+        ("A fridge door opens.", "revolute"),
+        ("Both doors of a cabinet open.", "revolute"),
+        ("A laptop lid opens.", "revolute"),
+        ("The person is opening the cabinet.", "auto"),  # names no joint
+        ("Open the drawer below the door.", "auto"),  # names both
+        ("", "auto"),
+    ],
+)
+def test_joint_type_of_prompt_reads_the_joint_the_words_name(prompt: str, joint: str) -> None:
+    from arthoi_bench.methods.arthoi.stage1 import joint_type_of_prompt
+
+    assert joint_type_of_prompt(prompt) == joint
+
+
+def test_a_part_known_to_slide_is_solved_on_the_axis_the_slide_search_finds(drawer_scene) -> None:  # noqa: ANN001
+    """``joint_type="prismatic"``: every pose a pure translation, no hinge even where the joint prior is
+    on; once the solved pose has moved the part ``slide_commit_m`` and the search's best axis has been the
+    same on ``slide_commit_frames`` frames in a row, the part is on that slide (its poses so far too)."""
+    sample, cloud, is_dynamic, tracks, track_gaussians, _, gt = drawer_scene  # 2 cm a frame along +x
+    config = Stage1Config(
+        joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True, slide_range_m=0.15,
+        joint_type="prismatic", slide_commit_m=0.03, slide_commit_frames=2,
+    )  # fmt: skip
+    unturned = np.broadcast_to(np.eye(3), (len(gt), 3, 3))
+
+    def run(**changes: float) -> Stage1Result:
+        return run_stage1(
+            sample, cloud, is_dynamic, tracks, track_gaussians, None, dataclasses.replace(config, **changes)
+        )
+
+    result = run()
+    poses = result.part_transforms
+    np.testing.assert_array_equal(poses[:, :3, :3], unturned)
+    assert result.timings["joint_prior_from"] == -1
+    # Moved 4 cm at frame 2 (the first search), the same axis again at frame 3: the slide from there.
+    assert result.timings["slide_from"] == 3
+    direction = poses[-1, :3, 3] / np.linalg.norm(poses[-1, :3, 3])
+    assert abs(direction[0]) > 0.999
+    np.testing.assert_allclose(np.cross(poses[1:, :3, 3], direction), 0.0, atol=1e-12)  # one line
+    np.testing.assert_allclose(poses[:, 0, 3], gt[:, 0, 3], atol=0.005)
+    # One frame's best is not enough with three in a row asked for and five frames of motion above 3 cm
+    # left: the slide comes later; a commit distance never reached leaves the part's free translations.
+    assert run(slide_commit_frames=3).timings["slide_from"] == 4
+    free = run(slide_commit_m=0.5)
+    assert free.timings["slide_from"] == -1 and free.timings["joint_prior_from"] == -1
+    np.testing.assert_array_equal(free.part_transforms[:, :3, :3], unturned)
+
+
+def test_a_part_known_to_turn_is_offered_no_slide(drawer_scene) -> None:  # noqa: ANN001
+    """``joint_type="revolute"`` switches ``slide_search`` off: the turned estimate stays turning."""
+    sample, cloud, is_dynamic, _, track_gaussians, _, gt = drawer_scene
+    tracks = _turning_tracks(sample, cloud, track_gaussians, len(gt), HINGE_PIVOT)
+    config = Stage1Config(
+        min_part_tracks=6, joint_prior=True, joint_prior_min_deg=8.0, hinge_relocalise=True,
+        relocalise_min_gain=0.02, slide_range_m=0.15, slide_search=True, joint_type="revolute",
+    )  # fmt: skip
+    result = run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, config)
+    assert result.timings["slide_from"] == -1 and result.timings["joint_prior_from"] >= 0
+    unknown = dataclasses.replace(config, joint_type="hinged")
+    with pytest.raises(ValueError, match="joint_type: 'hinged'"):
+        run_stage1(sample, cloud, is_dynamic, tracks, track_gaussians, None, unknown)

@@ -160,7 +160,7 @@ def run_joint_stage(
     )
     from arthoi_bench.render.gaussians import transform_gaussians
 
-    s1 = stage1_config(config)
+    s1 = stage1_config(config)  # its loss weights and rates: no joint prior, slide or hinge here
     s2 = stage2_config(config, int(ctx.rng.integers(2**31)))
     rng = np.random.default_rng(s2.seed)
     part = np.asarray(part_of_gaussian, dtype=np.int64)

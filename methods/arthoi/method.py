@@ -262,6 +262,29 @@ class ArthoiConfig(StageOptions):
             "translation and put onto it; beyond the paper)"
         },
     )
+    joint_type: str = field(
+        default="prompt",
+        metadata={
+            "help": "Stage I: the moving parts' joint: 'prompt' (read from the sample's text prompt: a "
+            "drawer or a slide is prismatic, a door or lid revolute, else auto), 'auto' (the poses decide, "
+            "as the paper), 'prismatic' (every part solved for translation along the slide axis the slide "
+            "search finds; no hinge) or 'revolute' (no slide offered); beyond the paper, docs/arthoi.md"
+        },
+    )
+    slide_commit_m: float = field(
+        default=0.05,
+        metadata={
+            "help": "Stage I, prismatic parts: the search for the slide axis runs once the solved pose has "
+            "moved the part this many metres, and a frame's best axis counts only with a slide as long"
+        },
+    )
+    slide_commit_frames: int = field(
+        default=3,
+        metadata={
+            "help": "Stage I, prismatic parts: the slide axis is taken once the search's best axis has been "
+            "the same on this many frames in a row"
+        },
+    )
     slide_range_m: float = field(
         default=0.15, metadata={"help": "Stage I: the slide search covers this many metres either side"}
     )
@@ -415,15 +438,27 @@ class TrackBinding:
     n_bound: int
 
 
-def stage1_config(config: StageOptions) -> Stage1Config:
-    """The :class:`Stage1Config` of a method config: every field both define; ``use_La`` off if absent."""
-    from arthoi_bench.methods.arthoi.stage1 import Stage1Config
+def stage1_config(config: StageOptions, prompt: str = "") -> Stage1Config:
+    """The :class:`Stage1Config` of a method config: every field both define; ``use_La`` off if absent.
+
+    Args:
+        config: the method's options.
+        prompt: the sample's text prompt; ``joint_type`` ``"prompt"`` becomes the joint it names
+            (:func:`~arthoi_bench.methods.arthoi.stage1.joint_type_of_prompt`).
+    """
+    from arthoi_bench.methods.arthoi.stage1 import JOINT_TYPES, Stage1Config, joint_type_of_prompt
 
     names = {f.name for f in dataclasses.fields(Stage1Config)}
     values: dict[str, Any] = {
         f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.name in names
     }
     values.setdefault("use_La", False)
+    if values.get("joint_type") == "prompt":
+        values["joint_type"] = joint_type_of_prompt(prompt)
+    elif values.get("joint_type", "auto") not in JOINT_TYPES:
+        raise ValueError(
+            f"option joint_type: {values['joint_type']!r} is not one of {('prompt', *JOINT_TYPES)}"
+        )
     return Stage1Config(**values)
 
 
@@ -621,8 +656,8 @@ def run_stage1_logged(
         )  # fmt: skip
     results = run_stage1_parts(
         sample, cloud, part_of_gaussian, binding.tracks if binding.n_tracked else None,
-        binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config), progress,
-        refresh=refresher, anchor=anchor,
+        binding.gaussians if binding.n_tracked else None, pairs, stage1_config(config, sample.prompt),
+        progress, refresh=refresher, anchor=anchor,
     )  # fmt: skip
     for _ in bar:  # close the bar
         pass

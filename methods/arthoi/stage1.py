@@ -108,6 +108,15 @@ Beyond the paper (tested on a scene with a known answer):
   opening, whose turn no single frame's silhouette tells from a slide (a slide won one frame), is
   committed to turning. Left off because one frame's silhouette decides: on synth-hoi it made the
   metaworld drawer slide at one method seed of three and a microwave slide at another.
+- **Known joint type** (``joint_type``; ``"auto"`` here, read from the prompt in the ``arthoi`` method:
+  :func:`joint_type_of_prompt`): ``"prismatic"`` solves every moving part of an object with a static
+  base for translation only from frame 1 and never fits it a hinge. Once the solved pose has moved the
+  part ``slide_commit_m`` (5 cm), the slide search (all axes of :func:`distinct_axes`, in one box) runs
+  each frame; when its best axis has been the same on ``slide_commit_frames`` (3) frames in a row, each
+  with a slide of ``slide_commit_m``, the part slides along it as above (poses so far put onto it, the
+  frame-0 tracks' veto included). Near rest the silhouette hardly tells the axes apart, and the first
+  frame of motion can pick the wrong one (synth-hoi proc drawer). Free translations alone run away
+  where the tracks are few (synth-hoi metaworld drawer: 32 cm off). ``"revolute"`` offers no slide.
 - **Measured and left off** (docs/arthoi.md, synth-hoi): ``relocalise_part_pixels`` (the hinge search
   scores only pixels the rest of the object does not cover), ``hinge_project_deg`` (solved poses replaced
   by the rotation about the fitted hinge by their twist) and ``translation_only`` (the rotation frozen at
@@ -143,6 +152,7 @@ pixels), so the losses keep their balance.
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -161,6 +171,35 @@ if TYPE_CHECKING:
 
 
 # ------------------------------------------------------------------------------------------ config
+JOINT_TYPES = ("auto", "prismatic", "revolute")
+"""Values of :attr:`Stage1Config.joint_type`."""
+
+SLIDE_WORDS = frozenset({"slide", "slides", "sliding", "slid"})
+"""Words that say the motion is a slide whatever slides ("a sliding door")."""
+DRAWER_WORDS = frozenset({"drawer", "drawers"})
+"""Parts that slide."""
+HINGED_WORDS = frozenset(
+    {"door", "doors", "lid", "lids", "flap", "hinge", "hinged", "laptop", "swing", "swings"}
+)
+"""Parts and motions that turn about a hinge."""
+
+
+def joint_type_of_prompt(prompt: str) -> str:
+    """The joint a text prompt names: one of :data:`JOINT_TYPES`.
+
+    ``"prismatic"`` when it says the motion slides (``"A sliding cabinet door opens."``) or names a
+    drawer and nothing hinged (``"The person is opening the drawer."``); ``"revolute"`` when it names a
+    hinged part or motion and no drawer (``"A fridge door opens."``); ``"auto"`` otherwise (``"The
+    person is opening the cabinet."``, or a drawer and a door together).
+    """
+    words = set(re.findall(r"[a-z]+", prompt.lower()))
+    if words & SLIDE_WORDS or (words & DRAWER_WORDS and not words & HINGED_WORDS):
+        return "prismatic"
+    if words & HINGED_WORDS and not words & DRAWER_WORDS:
+        return "revolute"
+    return "auto"
+
+
 @dataclass(frozen=True)
 class Stage1Config:
     """Settings of Stage I (loss weights: the paper's §4 values)."""
@@ -329,6 +368,28 @@ class Stage1Config:
     translation_only: bool = field(
         default=False,
         metadata={"help": "optimise the translation only: the rotation stays the warm start's (a slide)"},
+    )
+    joint_type: str = field(
+        default="auto",
+        metadata={
+            "help": "the moving parts' joint when known beforehand: 'auto' (the poses decide), 'prismatic' "
+            "(every moving part of an object with a static base slides: solved for translation, no hinge, "
+            "its slide axis found by the slide search) or 'revolute' (no part is offered a slide)"
+        },
+    )
+    slide_commit_m: float = field(
+        default=0.05,
+        metadata={
+            "help": "with joint_type 'prismatic': the slide search for a part's axis runs once its solved "
+            "pose has moved it this far, and a frame's best axis counts only if its slide is as long, metres"
+        },
+    )
+    slide_commit_frames: int = field(
+        default=3,
+        metadata={
+            "help": "with joint_type 'prismatic': the slide axis is taken once the search's best axis has "
+            "been the same on this many frames in a row (each with a slide of slide_commit_m)"
+        },
     )
     hinge_project_deg: float = field(
         default=0.0,
@@ -1640,18 +1701,26 @@ def run_stage1_parts(
     edge_search = joint_prior and config.hinge_relocalise and config.hinge_edge_search
     on_edge = np.zeros(n_parts, dtype=bool)  # the part's hinge is a box edge (the search's verdict)
     edge_hinge_from = np.full(n_parts, -1, dtype=np.int64)
-    slide_search = joint_prior and config.hinge_relocalise and config.slide_search
+    if config.joint_type not in JOINT_TYPES:
+        raise ValueError(f"Stage1Config.joint_type: {config.joint_type!r} is not one of {JOINT_TYPES}")
+    # Known to slide (a prompt's "drawer"): every part is solved for translation and never gets a hinge.
+    prismatic = config.joint_type == "prismatic" and bool((part == 0).any())
+    slide_search = (
+        joint_prior and config.hinge_relocalise and config.slide_search and config.joint_type == "auto"
+    )
     slides: list[Tensor | None] = [None] * n_parts  # the part's slide direction, once it slides
     slide_from = np.full(n_parts, -1, dtype=np.int64)
     centroids: list[Tensor] = []  # per part, the centroid its slide coordinate measures (slide_search)
     sliding_config = config
-    if slide_search:
+    # Prismatic parts: the axis that won the slide search on the last frames, and on how many in a row.
+    streaks: list[tuple[Tensor | None, int]] = [(None, 0)] * n_parts
+    if slide_search or prismatic:
         centroids = [tensors.means[masks[k]].to(torch.float64).mean(dim=0) for k in range(n_parts)]
         sliding_config = replace(config, translation_only=True)
-    if joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search):
+    if (joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search)) or prismatic:
         edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
     slide_axes: list[np.ndarray | None] = [None] * n_parts
-    if slide_search:
+    if slide_search or prismatic:
         # A drawer slides along its own box's axes, which a part's stray points can turn (the metaworld
         # drawer's by 40°), and along the body's: both, the body's where they differ.
         body_axes = box_axes(tensors.means.numpy())
@@ -1704,7 +1773,8 @@ def run_stage1_parts(
                 pose, history = optimise_frame(
                     t, view, masks[k], sample.video[t], mask_t,
                     frame_tracks, frame_gaussians, pairs_of[k], poses[k][-1], previous(k), sample.camera,
-                    config if slides[k] is None else sliding_config, track_weights, gains[k], occluder_t,
+                    sliding_config if prismatic or slides[k] is not None else config, track_weights,
+                    gains[k], occluder_t,
                     hinges[k],
                 )  # fmt: skip
                 current[k] = pose
@@ -1726,7 +1796,27 @@ def run_stage1_parts(
                 frame0_tracks = (idx[keep], weights[keep] / total[keep, None], targets)
             searching = held[k, t] or frame0_share < config.relocalise_track_share
             found: Relocalisation | None = None
-            if config.hinge_relocalise and slides[k] is not None and searching:
+            if prismatic and slides[k] is None:
+                # Which way it slides: once the solved pose (the tracks) has moved the part, the slide
+                # search's best axis, if its best slide moves the part as far. Near rest the silhouette
+                # hardly tells the axes apart (synth-hoi proc drawer: best slides of 2-3 cm along its
+                # cabinet's face while it had not moved). Unturned poses: the translation is the move.
+                moved = float(torch.linalg.vector_norm(current[k][:3, 3].to(torch.float64)))
+                slid = None
+                if moved >= config.slide_commit_m:
+                    slid = search_slide(
+                        view, masks[k], current[k], slide_axes[k], mask_t, occluder_t, sample.camera, config,
+                    )  # fmt: skip
+                if slid is None or slid.distance < config.slide_commit_m:
+                    streaks[k] = (None, 0)
+                else:  # the same axis has to win on slide_commit_frames frames in a row
+                    last, run = streaks[k]
+                    same = last is not None and abs(float(last @ slid.axis)) > math.cos(math.radians(5.0))
+                    streaks[k] = (slid.axis, run + 1 if same else 1)
+                    if streaks[k][1] >= config.slide_commit_frames:
+                        found = Relocalisation(slid.pose, True, slid.iou_solved, slid.iou_best, float("nan"))
+                        slides[k] = slid.axis
+            elif config.hinge_relocalise and slides[k] is not None and searching:
                 slid = search_slide(
                     view, masks[k], current[k], slides[k][None].numpy(), mask_t, occluder_t,
                     sample.camera, config,
@@ -1804,7 +1894,7 @@ def run_stage1_parts(
                 gain_history[k, t] = gains[k].numpy()
         for k in range(n_parts):
             poses[k].append(current[k])
-            if joint_prior and slides[k] is None:
+            if joint_prior and slides[k] is None and not prismatic:
                 hinges[k] = fit_hinge_prior(
                     torch.stack(poses[k]), tensors.means[masks[k]], config, edge_directions=edges[k],
                     edge_lines=lines[k] if on_edge[k] else None,
