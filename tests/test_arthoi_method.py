@@ -151,6 +151,9 @@ def test_collision_body_with_joint_opt_is_refused_before_any_work(
     config = ARTHOI.resolve_config(None, {"human_window_schedule": "cyclic"})
     with pytest.raises(UserError, match="'cyclic' is not one of random, sweep"):
         ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
+    config = ARTHOI.resolve_config(None, {"joint_type": "hinge"})
+    with pytest.raises(UserError, match="'hinge' is not one of prompt, auto, prismatic, revolute"):
+        ARTHOI.run(short_sample.for_method(()), config, Context(seed=0, show_progress=False))
 
 
 @pytest.mark.parametrize("option", ["region_veto", "fill_through"])

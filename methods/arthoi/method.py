@@ -884,6 +884,13 @@ def run(sample: Sample, config: ArthoiConfig, ctx: RunContext) -> HOIResult:
             f"arthoi: option human_window_schedule={config.human_window_schedule!r} is not one of "
             f"{', '.join(WINDOW_SCHEDULES)}"
         )
+    from arthoi_bench.methods.arthoi.stage1 import JOINT_TYPES
+
+    joint_types = ("prompt", *JOINT_TYPES)
+    if config.joint_type not in joint_types:
+        raise UserError(
+            f"arthoi: option joint_type={config.joint_type!r} is not one of {', '.join(joint_types)}"
+        )
     start = time.perf_counter()
     timings: dict[str, float] = {}
 
