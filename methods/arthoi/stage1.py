@@ -1809,7 +1809,7 @@ def run_stage1_parts(
                     )  # fmt: skip
                 if slid is None or slid.distance < config.slide_commit_m:
                     streaks[k] = (None, 0)
-                else:  # the same axis has to win on slide_commit_frames frames in a row
+                else:  # the same axis (distinct_axes keeps them > 5° apart) wins slide_commit_frames in a row
                     last, run = streaks[k]
                     same = last is not None and abs(float(last @ slid.axis)) > math.cos(math.radians(5.0))
                     streaks[k] = (slid.axis, run + 1 if same else 1)
