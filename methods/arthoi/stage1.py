@@ -1662,6 +1662,8 @@ def run_stage1_parts(
     from arthoi_bench.render.gaussians import transform_gaussians
 
     config = config or Stage1Config()
+    if config.joint_type not in JOINT_TYPES:
+        raise ValueError(f"Stage1Config.joint_type: {config.joint_type!r} is not one of {JOINT_TYPES}")
     if (refresh is not None or anchor is not None) and track_weights is not None:
         raise ValueError("run_stage1_parts: refresh/anchor add tracks, which track_weights cannot weigh")
     tensors = cloud if isinstance(cloud, CloudTensors) else CloudTensors.from_cloud(cloud)
@@ -1701,8 +1703,6 @@ def run_stage1_parts(
     edge_search = joint_prior and config.hinge_relocalise and config.hinge_edge_search
     on_edge = np.zeros(n_parts, dtype=bool)  # the part's hinge is a box edge (the search's verdict)
     edge_hinge_from = np.full(n_parts, -1, dtype=np.int64)
-    if config.joint_type not in JOINT_TYPES:
-        raise ValueError(f"Stage1Config.joint_type: {config.joint_type!r} is not one of {JOINT_TYPES}")
     # Known to slide (a prompt's "drawer"): every part is solved for translation and never gets a hinge.
     prismatic = config.joint_type == "prismatic" and bool((part == 0).any())
     slide_search = (
@@ -1710,17 +1710,16 @@ def run_stage1_parts(
     )
     slides: list[Tensor | None] = [None] * n_parts  # the part's slide direction, once it slides
     slide_from = np.full(n_parts, -1, dtype=np.int64)
-    centroids: list[Tensor] = []  # per part, the centroid its slide coordinate measures (slide_search)
-    sliding_config = config
     # Prismatic parts: the axis that won the slide search on the last frames, and on how many in a row.
     streaks: list[tuple[Tensor | None, int]] = [(None, 0)] * n_parts
+    if (joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search)) or prismatic:
+        edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
+    centroids: list[Tensor] = []  # per part, the centroid its slide coordinate measures
+    sliding_config = config
+    slide_axes: list[np.ndarray | None] = [None] * n_parts
     if slide_search or prismatic:
         centroids = [tensors.means[masks[k]].to(torch.float64).mean(dim=0) for k in range(n_parts)]
         sliding_config = replace(config, translation_only=True)
-    if (joint_prior and (config.hinge_snap_deg > 0 or edge_search or slide_search)) or prismatic:
-        edges = [box_axes(tensors.means[masks[k]].numpy()) for k in range(n_parts)]
-    slide_axes: list[np.ndarray | None] = [None] * n_parts
-    if slide_search or prismatic:
         # A drawer slides along its own box's axes, which a part's stray points can turn (the metaworld
         # drawer's by 40°), and along the body's: both, the body's where they differ.
         body_axes = box_axes(tensors.means.numpy())
