@@ -38,7 +38,7 @@ def _stage1(sample, seed: int, config):  # noqa: ANN001, ANN202 - script helper
 
     captured: dict = {}
 
-    def capture(sample, cloud, part_of_gaussian, transforms, config, ctx, timings, diagnostics):  # noqa: ANN001, ANN202
+    def capture(sample, cloud, part_of_gaussian, transforms, config, ctx, timings, diagnostics, point_labels):  # noqa: ANN001, ANN202
         captured.update(cloud=cloud, part=part_of_gaussian, transforms=transforms)
 
     original = arthoi._human_stage
