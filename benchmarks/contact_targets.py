@@ -8,9 +8,10 @@ frames. Per sample and joint kind (wrists, middle-finger bases) it prints how ma
 median distance from each target to the true joint, the median distance from the pose prior's joint to the
 true joint on the same frames and joints (what L_k is meant to correct), and the share of targets nearer
 the truth than the prior's joint. Then the contact % (the registered ``contact`` metric) of the pose prior
-and of the ground-truth motion itself, both against this Stage I's reconstructed object: contact is
+and of the ground-truth motion itself, both against this Stage I's reconstructed object (contact is
 measured to the reconstructed object, so the truth's score there is the reference a refined human can be
-read against.
+read against) and against the true object posed with the GT part motion (what the metric gives the truth
+on these data).
 
     python benchmarks/contact_targets.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache
 
@@ -37,7 +38,7 @@ def _kind(joint_name: str) -> str:
 def main() -> None:
     """Run the diagnostic (see the module docstring)."""
     from arthoi_bench import registry
-    from arthoi_bench.api.result import HumanMotion
+    from arthoi_bench.api.result import HumanMotion, ObjectMotion
     from arthoi_bench.body import CANONICAL_JOINTS
     from arthoi_bench.cli.main import _parse_options
     from arthoi_bench.methods.arthoi.human_stage import human_contact_targets, prepare_human
@@ -117,15 +118,21 @@ def main() -> None:
             )
         contact = {}
         prior = sample.pose_prior
+        reconstructed = stage1["result"]
+        true_object = ObjectMotion(np.asarray(gt.part_transforms), np.asarray(gt.point_part_labels))
         for name, motion in (
             ("prior", HumanMotion(prior.body_model, dict(prior.params), dict(prior.constants))),
             ("ground_truth", HumanMotion(body_model, truth, constants)),
         ):
-            result = dataclasses.replace(stage1["result"], human_motion=motion)
-            contact[name] = CONTACT.evaluate(result, sample, dict(CONTACT.params)).values["contact_ratio"]
+            for where, object_motion in (("", reconstructed.object_motion), ("_true_object", true_object)):
+                result = dataclasses.replace(reconstructed, human_motion=motion, object_motion=object_motion)
+                record = CONTACT.evaluate(result, sample, dict(CONTACT.params))
+                contact[name + where] = record.values["contact_ratio"]
         print(
             f"{sample_id:24s} contact % on this object: prior {100 * contact['prior']:.1f}, "
-            f"ground-truth motion {100 * contact['ground_truth']:.1f}"
+            f"ground-truth motion {100 * contact['ground_truth']:.1f}; on the true object: prior "
+            f"{100 * contact['prior_true_object']:.1f}, ground-truth motion "
+            f"{100 * contact['ground_truth_true_object']:.1f}"
         )
         report[sample_id] = {"targets": rows, "contact": contact}
     print("\npooled over the samples (cm to the GT joint: median / mean):")
@@ -140,8 +147,9 @@ def main() -> None:
             f"{100 * np.mean(errors[:, 0] < errors[:, 1]):.0f}%"
         )
     for name in ("prior", "ground_truth"):
-        mean = np.mean([row["contact"][name] for row in report.values()])
-        print(f"  contact % ({name.replace('_', '-')} on the reconstructed objects): {100 * mean:.2f}")
+        for where, label in (("", "the reconstructed objects"), ("_true_object", "the true objects")):
+            mean = np.mean([row["contact"][name + where] for row in report.values()])
+            print(f"  contact % ({name.replace('_', '-')} on {label}): {100 * mean:.2f}")
     (cache / "contact_targets.json").write_text(json.dumps(report, indent=1))
 
 
