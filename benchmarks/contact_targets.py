@@ -11,7 +11,8 @@ the truth than the prior's joint. Then the contact % (the registered ``contact``
 and of the ground-truth motion itself, both against this Stage I's reconstructed object (contact is
 measured to the reconstructed object, so the truth's score there is the reference a refined human can be
 read against) and against the true object posed with the GT part motion (what the metric gives the truth
-on these data).
+on these data), with the share of the video that the GT contact frames take and the true wrist's median
+distance to the true surface on them (the metric's threshold is 10 cm).
 
     python benchmarks/contact_targets.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache
 
@@ -128,11 +129,18 @@ def main() -> None:
                 result = dataclasses.replace(reconstructed, human_motion=motion, object_motion=object_motion)
                 record = CONTACT.evaluate(result, sample, dict(CONTACT.params))
                 contact[name + where] = record.values["contact_ratio"]
+                if name == "ground_truth" and where:  # the truth's own grasp distance on its contact frames
+                    nearest_wrist = np.asarray(record.per_frame["distance"], dtype=np.float64)
+                    on_contact = np.asarray(gt.contact_frames, dtype=bool)
+                    contact["truth_wrist_distance_median_m"] = float(np.median(nearest_wrist[on_contact]))
+                    contact["gt_contact_frame_share"] = float(on_contact.mean())
         print(
             f"{sample_id:24s} contact % on this object: prior {100 * contact['prior']:.1f}, "
             f"ground-truth motion {100 * contact['ground_truth']:.1f}; on the true object: prior "
             f"{100 * contact['prior_true_object']:.1f}, ground-truth motion "
-            f"{100 * contact['ground_truth_true_object']:.1f}"
+            f"{100 * contact['ground_truth_true_object']:.1f} (GT contact frames "
+            f"{100 * contact['gt_contact_frame_share']:.0f} % of the video, the true wrist a median "
+            f"{100 * contact['truth_wrist_distance_median_m']:.1f} cm from the true surface on them)"
         )
         report[sample_id] = {"targets": rows, "contact": contact}
     print("\npooled over the samples (cm to the GT joint: median / mean):")
