@@ -72,8 +72,11 @@ def main() -> None:
     for sample_id in ids:
         sample = dataset.get(sample_id)
         gt = sample.ground_truth
-        if gt is None or gt.human_motion is None:
-            raise SystemExit(f"sample '{sample_id}' has no ground-truth human motion to compare with")
+        if gt is None or gt.human_motion is None or gt.part_transforms is None or gt.contact_frames is None:
+            raise SystemExit(
+                f"sample '{sample_id}': the diagnostic needs ground-truth human motion, part transforms and "
+                "contact frames (synth-hoi has them)"
+            )
         suffix = "" if args.seed == 0 else f".seed{args.seed}"
         path = cache / f"{sample_id}{suffix}.stage1.pkl"  # our own cache (written below), not outside input
         if path.is_file():
@@ -132,7 +135,9 @@ def main() -> None:
                 if name == "ground_truth" and where:  # the truth's own grasp distance on its contact frames
                     nearest_wrist = np.asarray(record.per_frame["distance"], dtype=np.float64)
                     on_contact = np.asarray(gt.contact_frames, dtype=bool)
-                    contact["truth_wrist_distance_median_m"] = float(np.median(nearest_wrist[on_contact]))
+                    contact["truth_wrist_distance_median_m"] = (
+                        float(np.median(nearest_wrist[on_contact])) if on_contact.any() else float("nan")
+                    )
                     contact["gt_contact_frame_share"] = float(on_contact.mean())
         print(
             f"{sample_id:24s} contact % on this object: prior {100 * contact['prior']:.1f}, "
