@@ -24,9 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import pickle
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -45,11 +43,10 @@ def main() -> None:
     from arthoi_bench.methods.arthoi.human_stage import human_contact_targets, prepare_human
     from arthoi_bench.methods.arthoi.method import SPEC, stage2_config
     from arthoi_bench.metrics.contact import CONTACT
-    from arthoi_bench.metrics.human_pose import motion_joints
-    from arthoi_bench.runner import sample_seed
+    from arthoi_bench.metrics.human_pose import ground_truth_motion, motion_joints
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from stage2_variants import _stage1  # the same Stage I and cache format
+    from stage2_variants import cached_stage1  # the same Stage I and cache format
 
     raw = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
@@ -77,17 +74,7 @@ def main() -> None:
                 f"sample '{sample_id}': the diagnostic needs ground-truth human motion, part transforms and "
                 "contact frames (synth-hoi has them)"
             )
-        suffix = "" if args.seed == 0 else f".seed{args.seed}"
-        path = cache / f"{sample_id}{suffix}.stage1.pkl"  # our own cache (written below), not outside input
-        if path.is_file():
-            with open(path, "rb") as handle:
-                stage1 = pickle.load(handle)  # noqa: S301
-        else:
-            tic = time.perf_counter()
-            stage1 = _stage1(sample, sample_seed(args.seed, sample_id), config)
-            with open(path, "wb") as handle:
-                pickle.dump(stage1, handle)
-            print(f"{sample_id}: Stage I {time.perf_counter() - tic:.0f} s", flush=True)
+        stage1 = cached_stage1(cache, sample, args.seed, config)
         seen = sample.for_method(())
         s2 = stage2_config(config, stage1["stage2_seed"])
         setup = prepare_human(seen, stage1["part"], s2, np.random.default_rng(0), 0, 0, config.backend)
@@ -96,10 +83,8 @@ def main() -> None:
             max_lift_m=s2.contact_max_lift_m, lift_from_hand=s2.kinematic_surface,
             hand_margin_m=s2.contact_hand_margin_m,
         )  # fmt: skip
-        truth = dict(gt.human_motion)
-        constants = truth.pop("constants", {}) or {}
-        body_model = str(truth.pop("body_model"))
-        true_joints = motion_joints(body_model, truth, constants)
+        truth = ground_truth_motion(sample)
+        true_joints = motion_joints(truth.body_model, truth.params, truth.constants)
         rows: dict[str, dict] = {}
         kinds = np.array([_kind(CANONICAL_JOINTS[j]) for j in targets.joints])
         for kind in ("wrist", "middle1"):
@@ -126,7 +111,7 @@ def main() -> None:
         true_object = ObjectMotion(np.asarray(gt.part_transforms), np.asarray(gt.point_part_labels))
         for name, motion in (
             ("prior", HumanMotion(prior.body_model, dict(prior.params), dict(prior.constants))),
-            ("ground_truth", HumanMotion(body_model, truth, constants)),
+            ("ground_truth", truth),
         ):
             for where, object_motion in (("", reconstructed.object_motion), ("_true_object", true_object)):
                 result = dataclasses.replace(reconstructed, human_motion=motion, object_motion=object_motion)

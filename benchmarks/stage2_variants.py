@@ -51,6 +51,27 @@ def _stage1(sample, seed: int, config):  # noqa: ANN001, ANN202 - script helper
     return dict(captured, result=result, stage2_seed=int(ctx.rng.integers(2**31)))
 
 
+def cached_stage1(cache: Path, sample, seed: int, config):  # noqa: ANN001, ANN201 - script helper
+    """:func:`_stage1` of ``sample`` at the method seed ``seed`` (the runner's per-sample seed), cached.
+
+    The cache is ``<cache>/<sample id>[.seed<seed>].stage1.pkl``, a pickle this script (or
+    ``contact_targets.py``) wrote itself; it is read back only from the folder the user names.
+    """
+    from arthoi_bench.runner import sample_seed
+
+    suffix = "" if seed == 0 else f".seed{seed}"
+    path = cache / f"{sample.id}{suffix}.stage1.pkl"  # our own cache file (written below), not outside input
+    if path.is_file():
+        with open(path, "rb") as handle:
+            return pickle.load(handle)  # noqa: S301
+    tic = time.perf_counter()
+    stage1 = _stage1(sample, sample_seed(seed, sample.id), config)
+    with open(path, "wb") as handle:
+        pickle.dump(stage1, handle)
+    print(f"{sample.id}: Stage I {time.perf_counter() - tic:.0f} s", flush=True)
+    return stage1
+
+
 def main() -> None:
     """Run the benchmark (see the module docstring)."""
     from arthoi_bench import registry
@@ -61,7 +82,6 @@ def main() -> None:
     from arthoi_bench.metrics.contact import CONTACT
     from arthoi_bench.metrics.motion import FOOT_SLIDING
     from arthoi_bench.metrics.penetration import PENETRATION
-    from arthoi_bench.runner import sample_seed
 
     raw = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
@@ -84,16 +104,7 @@ def main() -> None:
     table: dict[str, dict[str, dict[str, float | None]]] = {v: {} for v in variants}
     for sample_id in ids:
         sample = dataset.get(sample_id)
-        path = cache / f"{sample_id}.stage1.pkl"  # our own cache file (written below), not outside input
-        if path.is_file():
-            with open(path, "rb") as handle:
-                stage1 = pickle.load(handle)  # noqa: S301
-        else:
-            tic = time.perf_counter()
-            stage1 = _stage1(sample, sample_seed(0, sample_id), config)
-            with open(path, "wb") as handle:
-                pickle.dump(stage1, handle)
-            print(f"{sample_id}: Stage I {time.perf_counter() - tic:.0f} s", flush=True)
+        stage1 = cached_stage1(cache, sample, 0, config)
         for variant in variants:
             if variant == "prior":
                 prior = sample.pose_prior

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from arthoi_bench.api import HOIResult, MetricRecord, MetricSpec, Sample, ValidationError
+from arthoi_bench.api import HOIResult, HumanMotion, MetricRecord, MetricSpec, Sample, ValidationError
 from arthoi_bench.body import CANONICAL_JOINTS, JOINT_INDEX, get_body_model
 
 #: Joints of the hand error: the wrists (the joints contact % measures).
@@ -30,6 +30,28 @@ ROOT_JOINT = "pelvis"
 _HAND_INDEX = [JOINT_INDEX[n] for n in HAND_JOINTS]
 
 _VALUES = ("mpjpe", "hand_jpe", "hand_jpe_contact", "root_error")
+
+
+def ground_truth_motion(sample: Sample) -> HumanMotion | None:
+    """The sample's ground-truth human motion as a :class:`HumanMotion` (None where it has none).
+
+    ``ground_truth.human_motion`` is stored as one mapping: the per-frame parameters, ``body_model`` and
+    ``constants``; this splits it the way a method's result carries a motion.
+
+    Raises:
+        ValidationError: the mapping has no ``body_model`` name.
+    """
+    gt = sample.ground_truth
+    if gt is None or gt.human_motion is None:
+        return None
+    params = dict(gt.human_motion)
+    constants = params.pop("constants", {}) or {}
+    body_model = params.pop("body_model", None)
+    if not isinstance(body_model, str):
+        raise ValidationError(
+            f"sample '{sample.id}': field 'ground_truth.human_motion.body_model' is missing"
+        )
+    return HumanMotion(body_model, params, constants)
 
 
 def motion_joints(body_model: str, params: Mapping[str, Any], constants: Mapping[str, Any]) -> np.ndarray:
@@ -113,27 +135,20 @@ def evaluate_human_joint_error(result: HOIResult, sample: Sample, params: Mappin
             spec.name, spec.version, sample.id, params, status="not_applicable", reason=reason
         )
 
-    gt = sample.ground_truth
     if result.human_motion is None:
         return not_applicable("result has no human motion")
-    if gt is None or gt.human_motion is None:
+    truth = ground_truth_motion(sample)
+    if truth is None:
         return not_applicable("sample has no ground-truth human motion")
-    truth = dict(gt.human_motion)
-    constants = truth.pop("constants", {}) or {}
-    body_model = truth.pop("body_model", None)
-    if not isinstance(body_model, str):
-        raise ValidationError(
-            f"sample '{sample.id}': field 'ground_truth.human_motion.body_model' is missing"
-        )
     motion = result.human_motion
     estimate = motion_joints(motion.body_model, motion.params, motion.constants)
-    reference = motion_joints(body_model, truth, constants)
+    reference = motion_joints(truth.body_model, truth.params, truth.constants)
     if len(estimate) != len(reference):
         raise ValidationError(
             f"result for sample '{sample.id}' has {len(estimate)} human frames, "
             f"ground truth {len(reference)}"
         )
-    values, error = joint_errors(estimate, reference, gt.contact_frames)
+    values, error = joint_errors(estimate, reference, sample.ground_truth.contact_frames)
     per_frame = {
         "mpjpe": error.mean(axis=1).tolist(), "hand_jpe": error[:, _HAND_INDEX].mean(axis=1).tolist()
     }
@@ -168,4 +183,4 @@ HUMAN_JOINT_ERROR = MetricSpec(
     headline=("hand_jpe", "mpjpe"),
 )
 
-__all__ = ["HAND_JOINTS", "HUMAN_JOINT_ERROR", "joint_errors", "motion_joints"]
+__all__ = ["HAND_JOINTS", "HUMAN_JOINT_ERROR", "ground_truth_motion", "joint_errors", "motion_joints"]
