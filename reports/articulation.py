@@ -13,8 +13,9 @@ versions: :func:`build_articulation_table` raises :class:`UserError` instead.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,8 @@ from arthoi_bench.units import to_display
 
 #: Data seed of the built-in datasets' default sets; other seeds are shown in the row label.
 DEFAULT_DATA_SEED = 0
+#: CSV ``source`` of a reference run's row (a method of kind ``reference``: the ground truth replayed).
+REFERENCE_SOURCE = "reference (ground truth replayed)"
 #: ``build_report`` output formats → file suffix.
 FORMATS: dict[str, str] = {"md": ".md", "latex": ".tex", "csv": ".csv"}
 PLOT_NAME = "rotation_error_per_frame.png"
@@ -270,6 +273,7 @@ def build_articulation_table(
     run_dirs: Iterable[Path | str],
     metric_versions: Mapping[str, int] | None = None,
     paper: PaperTable | None = ARTICULATION,
+    pool_seeds: bool = False,
 ) -> Table:
     """Build the articulation table of the given runs plus the paper's reported rows.
 
@@ -277,6 +281,7 @@ def build_articulation_table(
         run_dirs: run folders, or folders holding them (see :func:`find_run_dirs`).
         metric_versions: pin a metric's version (e.g. ``{"rotation_error": 2}``) when runs hold several.
         paper: the paper table whose rows follow the measured ones (None: measured rows only).
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Returns:
         The table: rotation columns always; axis, type and translation columns when some run has them.
@@ -290,7 +295,7 @@ def build_articulation_table(
     ]
     return build_metric_table(
         run_dirs, ARTICULATION_COLUMNS, paper, "Articulated object dynamics (monocular)", "tab:articulation",
-        notes, metric_versions,
+        notes, metric_versions, pool_seeds=pool_seeds,
     )  # fmt: skip
 
 
@@ -299,6 +304,7 @@ def build_ablation_table(
     metric_versions: Mapping[str, int] | None = None,
     method: str = "arthoi",
     paper: PaperTable | None = ABLATION,
+    pool_seeds: bool = False,
 ) -> Table:
     """The ablation table (the paper's Table 6) of ``method``'s runs, plus the paper's rows.
 
@@ -307,6 +313,7 @@ def build_ablation_table(
         metric_versions: pinned metric versions.
         method: whose ablations to list.
         paper: the paper table whose rows follow (None: measured rows only).
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Raises:
         UserError: no run of ``method``, or a column would mix metric versions.
@@ -318,7 +325,8 @@ def build_ablation_table(
     if paper is not None:
         notes.append("The paper does not state its foot-sliding unit: its values are printed as they stand.")
     return build_metric_table(
-        chosen, ABLATION_COLUMNS, paper, f"Ablations of {method}", "tab:ablation", notes, metric_versions
+        chosen, ABLATION_COLUMNS, paper, f"Ablations of {method}", "tab:ablation", notes, metric_versions,
+        pool_seeds=pool_seeds,
     )
 
 
@@ -331,6 +339,7 @@ def build_metric_table(
     notes: Sequence[str] = (),
     metric_versions: Mapping[str, int] | None = None,
     extra_columns: Sequence[tuple[Column, Callable[[RunScores], Cell]]] = (),
+    pool_seeds: bool = False,
 ) -> Table:
     """One measured row per run folder (columns from its ``scores.json``), then the paper's rows.
 
@@ -344,28 +353,44 @@ def build_metric_table(
         metric_versions: pinned metric versions.
         extra_columns: columns not drawn from a metric, put before ``columns``: (column, the cell of a
             run); paper rows fill them by column key like the others.
+        pool_seeds: runs that differ only in the method seed (``run --seed``) become one row, the mean
+            over the seeds of each run's value ± the population std over the seeds (:func:`seed_groups`).
 
     Raises:
         UserError: no run found, or a column would mix metric versions.
     """
-    runs = sorted((load_run_scores(p) for p in find_run_dirs(run_dirs)), key=lambda r: r.sort_key)
+    runs = sorted(  # references (the ground truth replayed) after the methods they are read against
+        (load_run_scores(p) for p in find_run_dirs(run_dirs)),
+        key=lambda r: (r.run.get("method_kind") == "reference", r.sort_key),
+    )
     metric_names = list(dict.fromkeys(spec.metric for spec in columns))
     versions = choose_versions(runs, metric_names, metric_versions)
     specs = [s for s in columns if not s.optional or any(r.versions(s.metric) for r in runs)]
 
     gt_users: dict[str, set[str]] = {}
     rows: list[Row] = []
-    for run in runs:
+    groups = seed_groups(runs) if pool_seeds else [[run] for run in runs]
+    for group in groups:
+        run = group[0]
         info = run.run
         uses = tuple(info.get("uses_ground_truth") or ())
         if uses:
             gt_users.setdefault(", ".join(uses), set()).add(str(info["method"]))
         n_samples = str(info.get("n_samples", ""))
-        labels = (str(info["method"]), str(info["ablation"]), _dataset_label(info), n_samples)
+        ablation = str(info["ablation"])
+        if len(group) > 1:
+            ablation += f" (seeds {', '.join(str(r.run.get('seed')) for r in group)})"
+        labels = (str(info["method"]), ablation, _dataset_label(info), n_samples)
         cells = {column.key: cell_of(run) for column, cell_of in extra_columns}
-        cells.update({s.column.key: _cell(run, s, versions.get(s.metric)) for s in specs})
-        rows.append(Row(labels, cells, measured=True, markers=("dag",) if uses else ()))
-    rows = _disambiguate(rows, runs)
+        for spec in specs:
+            seeds_cells = [(r.run.get("seed"), _cell(r, spec, versions.get(spec.metric))) for r in group]
+            cells[spec.column.key] = _pooled_cell(seeds_cells)
+        reference = info.get("method_kind") == "reference"  # the ground truth replayed: no best values
+        rows.append(Row(
+            labels, cells, measured=True, source=REFERENCE_SOURCE if reference else "measured",
+            markers=("dag",) if uses else (), ranked=not reference,
+        ))  # fmt: skip
+    rows = _disambiguate(rows, [group[0] for group in groups])
     if paper is not None:
         for paper_row in paper.rows:
             cells = {key: Cell(value) for key, value in paper_row.values.items()}
@@ -381,6 +406,17 @@ def build_metric_table(
             markers["dag"] = f"uses 3D ground truth ({parts})"
     shown = ", ".join(f"{m} v{v}" for m, v in versions.items() if any(s.metric == m for s in specs))
     all_notes = [f"Measured ({shown or 'no metrics'}): " + " ".join(notes)] if notes else []
+    if any(len(group) > 1 for group in groups):
+        all_notes.append(
+            "Rows '(seeds …)': runs that differ only in the method seed, pooled: the mean over the seeds of "
+            "each run's value, ± the population std over the seeds (not over the samples)."
+        )
+    references = sorted({str(r.run["method"]) for r in runs if r.run.get("method_kind") == "reference"})
+    if references:
+        all_notes.append(
+            f"{', '.join(references)}: a reference, not a method (the samples' ground truth replayed and "
+            "scored like a result): what the metrics give the truth on these data; never bold."
+        )
     if paper is not None:
         all_notes.append(f"Paper rows: {paper.citation}; copied, not re-measured, never bold.")
     return Table(
@@ -403,9 +439,63 @@ def _disambiguate(rows: list[Row], runs: Sequence[RunScores]) -> list[Row]:
     for row, run in zip(rows, runs, strict=True):
         if counts[row.labels] > 1:
             labels = (row.labels[0], f"{row.labels[1]} [{run.run['run_id']}]", *row.labels[2:])
-            row = Row(labels, row.cells, row.measured, row.source, row.markers, row.group)
+            row = replace(row, labels=labels)
         out.append(row)
     return out
+
+
+def _identity_without_seed(run: RunScores) -> str:
+    """The run's identity (``config.yaml``: method, ablation, config, dataset) without the method seed."""
+    identity = dict(RunDir(run.path).read_config().get("identity") or {})
+    identity.pop("seed", None)
+    return json.dumps(identity, sort_keys=True, default=str)
+
+
+def seed_groups(runs: Sequence[RunScores]) -> list[list[RunScores]]:
+    """Runs grouped by identity without the method seed, in the order of their first run.
+
+    Within a group the runs are sorted by seed; two runs of one seed (the same identity under two run
+    ids) are never pooled: each such run stays a group of its own.
+
+    Args:
+        runs: the runs of a table (their ``config.yaml`` is read).
+
+    Returns:
+        The groups (a run whose identity no other run shares is a group of one).
+    """
+    by_identity: dict[str, list[RunScores]] = {}
+    for run in runs:
+        by_identity.setdefault(_identity_without_seed(run), []).append(run)
+    groups: list[list[RunScores]] = []
+    for members in by_identity.values():
+        seeds = [r.run.get("seed") for r in members]
+        if len(members) > 1 and None not in seeds and len(set(seeds)) == len(members):
+            groups.append(sorted(members, key=lambda r: int(r.run.get("seed") or 0)))
+        else:
+            groups.extend([member] for member in members)
+    order = {id(run): i for i, run in enumerate(runs)}
+    return sorted(groups, key=lambda group: min(order[id(r)] for r in group))
+
+
+def _pooled_cell(cells: Sequence[tuple[Any, Cell]]) -> Cell:
+    """One cell from the same column of several seeds' runs: mean ± population std over the seeds.
+
+    Args:
+        cells: (seed, cell) per run; a single cell is returned as it is.
+
+    Returns:
+        n/a (naming the seed) when some seed's cell is n/a, else the mean over seeds with the std over
+        seeds; the members' notes (a metric scored on fewer samples) are kept, each named by its seed.
+    """
+    if len(cells) == 1:
+        return cells[0][1]
+    missing = [(seed, cell) for seed, cell in cells if cell.value is None]
+    if missing:
+        seed, cell = missing[0]
+        return Cell.na(f"seed {seed}: {cell.note or 'no value'}")
+    values = [float(cell.value) for _, cell in cells]  # type: ignore[arg-type]
+    notes = "; ".join(f"seed {seed}: {cell.note}" for seed, cell in cells if cell.note)
+    return Cell(float(np.mean(values)), notes, float(np.std(values)))
 
 
 # --------------------------------------------------------------------------------------------- report
@@ -414,6 +504,7 @@ def build_report(
     out_dir: Path | str,
     formats: Sequence[str] = ("md", "latex", "csv"),
     metric_versions: Mapping[str, int] | None = None,
+    pool_seeds: bool = False,
 ) -> dict[str, str]:
     """Write the articulation table, the per-frame plot and (with ``arthoi`` runs) the ablation table.
 
@@ -425,6 +516,7 @@ def build_report(
         out_dir: output folder (created).
         formats: any of ``"md"``, ``"latex"``, ``"csv"``.
         metric_versions: pinned metric versions (see :func:`build_articulation_table`).
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Returns:
         The text by format (the CLI prints the one asked for): the articulation table, then the ablation
@@ -439,7 +531,7 @@ def build_report(
     if unknown:
         raise UserError(f"unknown report formats {unknown}; known: {list(FORMATS)}")
     run_dirs = find_run_dirs(run_dirs)
-    table = build_articulation_table(run_dirs, metric_versions)
+    table = build_articulation_table(run_dirs, metric_versions, pool_seeds=pool_seeds)
     renderers = {"md": render_markdown, "latex": render_latex, "csv": render_csv}
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -447,7 +539,7 @@ def build_report(
     for name, text in texts.items():
         atomic_write_text(out_dir / f"articulation{FORMATS[name]}", text)
     if any(load_run_scores(p).run.get("method") == "arthoi" for p in run_dirs):
-        ablation = build_ablation_table(run_dirs, metric_versions)
+        ablation = build_ablation_table(run_dirs, metric_versions, pool_seeds=pool_seeds)
         for name in formats:
             text = renderers[name](ablation)
             atomic_write_text(out_dir / f"ablation{FORMATS[name]}", text)

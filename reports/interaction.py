@@ -82,6 +82,7 @@ def build_interaction_table(
     metric_versions: Mapping[str, int] | None = None,
     paper: PaperTable | None = INTERACTION,
     capabilities: Mapping[str, frozenset[str]] | None = None,
+    pool_seeds: bool = False,
 ) -> Table:
     """The interaction-quality table of the runs, then the paper's Table 2.
 
@@ -90,6 +91,7 @@ def build_interaction_table(
         metric_versions: pinned metric versions when runs hold several.
         paper: the paper table whose rows follow (None: measured rows only).
         capabilities: method → declared capabilities, overriding the registry lookup (tests, adapters).
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Returns:
         Label columns Method, Ablation, Dataset, N; Zero-shot, X-CLIP, Smoothness, Foot sliding,
@@ -105,6 +107,7 @@ def build_interaction_table(
     return build_metric_table(
         run_dirs, INTERACTION_COLUMNS, paper, "Interaction quality", "tab:interaction", notes,
         metric_versions, extra_columns=[(ZERO_SHOT, lambda run: zero_shot_cell(run, capabilities))],
+        pool_seeds=pool_seeds,
     )  # fmt: skip
 
 
@@ -112,6 +115,7 @@ def build_rigid_table(
     run_dirs: Iterable[Path | str],
     metric_versions: Mapping[str, int] | None = None,
     paper: PaperTable | None = RIGID,
+    pool_seeds: bool = False,
 ) -> Table:
     """The rigid-object table (foot sliding, contact, penetration) of the runs, then the paper's Table 4.
 
@@ -119,6 +123,7 @@ def build_rigid_table(
         run_dirs: run folders on rigid-object data (an empty list gives the paper's rows only).
         metric_versions: pinned metric versions.
         paper: the paper table whose rows follow (None: measured rows only).
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Raises:
         UserError: a column would mix metric versions.
@@ -128,12 +133,13 @@ def build_rigid_table(
         notes.append("The paper states no unit for foot sliding: its values are printed as they stand "
                      "(ours: cm).")
     return build_metric_table(
-        run_dirs, RIGID_COLUMNS, paper, "Rigid objects (monocular RGB)", "tab:rigid", notes, metric_versions
+        run_dirs, RIGID_COLUMNS, paper, "Rigid objects (monocular RGB)", "tab:rigid", notes, metric_versions,
+        pool_seeds=pool_seeds,
     )
 
 
 def build_human_table(
-    run_dirs: Iterable[Path | str], metric_versions: Mapping[str, int] | None = None
+    run_dirs: Iterable[Path | str], metric_versions: Mapping[str, int] | None = None, pool_seeds: bool = False
 ) -> Table:
     """The human-accuracy table: joint errors against the ground-truth motion, and contact %.
 
@@ -144,6 +150,7 @@ def build_human_table(
     Args:
         run_dirs: run folders with ``human_joint_error`` scores (an empty list gives an empty table).
         metric_versions: pinned metric versions.
+        pool_seeds: one row per set of runs that differ only in the method seed (mean ± std over seeds).
 
     Returns:
         Label columns Method, Ablation, Dataset, N; MPJPE, Hand JPE, Hand JPE (contact), Root err.,
@@ -157,5 +164,5 @@ def build_human_table(
              "in the interaction table. Ours: the paper reports no such table."]  # fmt: skip
     return build_metric_table(
         run_dirs, HUMAN_COLUMNS, None, "Human accuracy against the ground truth", "tab:human", notes,
-        metric_versions,
+        metric_versions, pool_seeds=pool_seeds,
     )

@@ -127,21 +127,21 @@ def _with_note(table: Table, note: str) -> Table:
 
 
 def _build_table(
-    name: str, runs: Sequence[RunScores], versions: Mapping[str, int] | None
+    name: str, runs: Sequence[RunScores], versions: Mapping[str, int] | None, pool_seeds: bool = False
 ) -> Table:
     paths = [r.path for r in runs]
     if name == "capabilities":
         return build_capability_table()
     if name == "interaction":
-        table = build_interaction_table(paths, versions)
+        table = build_interaction_table(paths, versions, pool_seeds=pool_seeds)
     elif name == "articulation":
-        table = build_articulation_table(paths, versions)
+        table = build_articulation_table(paths, versions, pool_seeds=pool_seeds)
     elif name == "rigid":
-        table = build_rigid_table(paths, versions)
+        table = build_rigid_table(paths, versions, pool_seeds=pool_seeds)
     elif name == "human":
-        table = build_human_table(paths, versions)
+        table = build_human_table(paths, versions, pool_seeds=pool_seeds)
     elif runs:
-        table = build_ablation_table(paths, versions)
+        table = build_ablation_table(paths, versions, pool_seeds=pool_seeds)
     else:
         table = build_metric_table([], ABLATION_COLUMNS, ABLATION, "Ablations of arthoi", "tab:ablation")
     if not runs:
@@ -161,6 +161,7 @@ def build_tables_report(
     max_video_bytes: int = DEFAULT_MAX_VIDEO_BYTES,
     max_samples: int = DEFAULT_MAX_SAMPLES,
     rigid_datasets: Sequence[str] = RIGID_DATASETS,
+    pool_seeds: bool = False,
 ) -> ReportOutput:
     """Write the chosen tables in every format, the figures and (with ``html``) the HTML page.
 
@@ -181,6 +182,8 @@ def build_tables_report(
         max_video_bytes: video byte budget of the page.
         max_samples: samples with videos in the page, at most.
         rigid_datasets: datasets whose runs form the rigid table.
+        pool_seeds: in every run table, one row per set of runs that differ only in the method seed (the
+            mean over the seeds ± the std over the seeds); the figures keep one entry per run.
 
     Returns:
         The :class:`ReportOutput`.
@@ -201,7 +204,7 @@ def build_tables_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     output = ReportOutput(texts={f: "" for f in formats})
     for name in names:
-        table = _build_table(name, selected.get(name, []), metric_versions)
+        table = _build_table(name, selected.get(name, []), metric_versions, pool_seeds)
         output.tables[name] = table
         for fmt in formats:
             text = RENDERERS[fmt](table)

@@ -105,6 +105,8 @@ class Row:
         source: CSV ``source`` text, e.g. ``"measured"`` or ``"reported in paper"``.
         markers: keys of :attr:`Table.markers` shown after the first label (e.g. ``"dag"``).
         group: rows of different groups are separated by a rule (LaTeX ``\midrule``).
+        ranked: False for a measured row that competes for no best value (a reference such as the
+            ground truth replayed): never bold, and left out when the best value is chosen.
     """
 
     labels: tuple[str, ...]
@@ -113,6 +115,7 @@ class Row:
     source: str = "measured"
     markers: tuple[str, ...] = ()
     group: int = 0
+    ranked: bool = True
 
     def cell(self, key: str) -> Cell:
         """The cell of column ``key``."""
@@ -142,7 +145,7 @@ class Table:
     latex_label: str = ""
 
     def best(self) -> dict[str, str]:
-        """Best printed value of each directed column among measured rows (≥ 2 of them with values).
+        """Best printed value of each directed column among measured, ranked rows (≥ 2 of them with values).
 
         Returns:
             column key → the printed best value; every measured cell printing it is bold (ties too).
@@ -151,7 +154,7 @@ class Table:
         for column in self.columns:
             if column.direction is None:
                 continue
-            values = [row.cell(column.key).value for row in self.rows if row.measured]
+            values = [row.cell(column.key).value for row in self.rows if row.measured and row.ranked]
             values = [v for v in values if v is not None]
             if len(values) < 2:  # a single measured row "wins" nothing
                 continue
@@ -374,7 +377,7 @@ def _cell_text(
     if cell.value is None:
         return ("n/a", cell.note) if cell.note else (empty, "")
     text = escape(column.format(cell.value))
-    if row.measured and best.get(column.key) == column.format(cell.value):
+    if row.measured and row.ranked and best.get(column.key) == column.format(cell.value):
         text = bold.format(text)
     if cell.std is not None:
         text += pm + column.format(cell.std)

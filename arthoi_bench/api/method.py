@@ -66,7 +66,8 @@ class MethodSpec:
         uses_ground_truth: ground-truth fields (from :data:`GT_FIELDS`) the method reads. Anything listed
             makes the method 3D-/GT-supervised and every table marks it so.
         capabilities: which of :data:`CAPABILITIES` the method has (the paper's Table 1).
-        kind: ``"method"``, ``"baseline"`` or ``"adapter"`` (imported outputs).
+        kind: ``"method"``, ``"baseline"``, ``"adapter"`` (imported outputs) or ``"reference"`` (not a
+            method: ``ground-truth`` replays the ground truth).
         reference: citation or URL.
     """
 

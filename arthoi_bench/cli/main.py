@@ -134,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--no-html", action="store_true", help="with --table: no report.html")
     rep.add_argument(
+        "--pool-seeds", action="store_true",
+        help="one row per set of runs that differ only in the method seed (`run --seed`): the mean over the "
+        "seeds ± the population std over the seeds (without it: one row per run, ± the std over samples)",
+    )  # fmt: skip
+    rep.add_argument(
         "--max-video-mb", type=float, default=40.0, help="video bytes report.html embeds, at most (MB)"
     )
     rep.add_argument("--max-samples", type=int, default=6, help="samples with videos in report.html")
@@ -380,7 +385,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         from arthoi_bench.cli.reporting import cmd_report_tables
 
         return cmd_report_tables(args, [r.path for r in runs], out)
-    texts = build_report([r.path for r in runs], out)
+    texts = build_report([r.path for r in runs], out, pool_seeds=args.pool_seeds)
     print(texts[args.format])
     print(f"\n(wrote tables and plots to {out})", file=sys.stderr)
     return 0

@@ -47,6 +47,7 @@ def cmd_report_tables(args: argparse.Namespace, run_paths: list[Path], out: Path
         sample_loader=make_sample_loader(args.data_root),
         max_video_bytes=int(args.max_video_mb * 2**20),
         max_samples=args.max_samples,
+        pool_seeds=args.pool_seeds,
     )
     print(output.texts[args.format], end="")
     for warning in output.warnings:
