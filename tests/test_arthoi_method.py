@@ -78,6 +78,7 @@ def test_ablations_set_the_intended_flags() -> None:
         "no_Lk": ((True, True, True), (False, True)),
         "no_Ls": ((True, False, True), (True, False)),
         "no_Ltr": ((True, True, False), (True, True)),
+        "prior_human": ((True, True, True), (True, True)),
     }
     assert set(ARTHOI.ablations) == set(expected)
     for name, (flags_1, flags_2) in expected.items():
@@ -86,6 +87,7 @@ def test_ablations_set_the_intended_flags() -> None:
         config_2 = stage2_config(ARTHOI.resolve_config(name), seed=0)
         assert (config_2.use_Lk, config_2.use_Ls) == flags_2, name
         assert ARTHOI.resolve_config(name).joint_opt == (name == "joint_opt"), name
+        assert (ARTHOI.resolve_config(name).human_iterations == 0) == (name == "prior_human"), name
     rigid = stage1_config(RIGID.resolve_config())
     assert (rigid.use_La, rigid.use_Ls, rigid.use_Ltr) == (False, True, True)
     # The joint prior is arthoi's (a rigid body has no joint); the hold applies to both.

@@ -373,6 +373,11 @@ def test_stage2_pulls_the_hand_to_its_contact_targets_and_keeps_the_rest() -> No
     # Without L_k the hand stays where the prior put it.
     free, _ = run_stage2(_problem(targets), Stage2Config(iterations=50, use_Lk=False, use_Lr=False))
     np.testing.assert_allclose(free["pose"], _toy_prior(20)["pose"], atol=1e-6)
+    # No iteration (the prior_human ablation): the prior itself, bit for bit, and no loss recorded.
+    unchanged, no_steps = run_stage2(_problem(targets), Stage2Config(iterations=0))
+    for name, value in _toy_prior(20).items():
+        np.testing.assert_array_equal(unchanged[name], value)
+    assert len(no_steps) == 0
 
 
 TIP_OFFSET = np.array([0.08, 0.0, 0.0])  # a "fingertip" vertex 8 cm from the wrist, in the arm's plane

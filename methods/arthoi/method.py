@@ -1024,6 +1024,11 @@ SPEC = MethodSpec(
         "no_Lk": Ablation("without the kinematic (contact) loss of Stage II", {"use_Lk": False}),
         "no_Ls": Ablation("without the smoothness loss (both stages)", {"use_Ls": False}),
         "no_Ltr": Ablation("without the tracking loss", {"use_Ltr": False}),
+        "prior_human": Ablation(
+            "Stage I as in full; the human is the pose prior unchanged (no Stage II step): the row "
+            "Stage II is compared with (not in the paper's table)",
+            {"human_iterations": 0},
+        ),
     },
     capabilities=frozenset({"HOI", "RGB", "Art", "Phy", "ZS"}),
     kind="method",
