@@ -494,6 +494,13 @@ def test_derive_contact_targets_lifts_the_hand_over_the_moving_part() -> None:
     for t, target in zip(out.frames, out.targets, strict=True):
         surface = dynamic(int(t))
         assert np.linalg.norm(surface - target, axis=1).min() < 0.011  # on the door, 1 cm toward the camera
+    # Held: one grasp point of the door per contact interval, on every contact frame, still on the door.
+    held = derive_contact_targets(joints, human, observed, silhouette, dynamic, transforms, K, np.eye(4),
+                                  np.array([3, 4]), dynamic_parts=np.zeros(len(door), dtype=np.int64),
+                                  hold=True)  # fmt: skip
+    np.testing.assert_array_equal(held.frames, np.flatnonzero(out.contact_frames))
+    for t, target in zip(held.frames, held.targets, strict=True):
+        assert np.linalg.norm(dynamic(int(t)) - target, axis=1).min() < 0.011
 
 
 def _turning_door(n_frames: int) -> tuple[np.ndarray, Callable[[int], np.ndarray], np.ndarray]:
@@ -653,3 +660,34 @@ def test_collision_mesh_keeps_the_hand_out_of_the_object_it_is_pulled_to() -> No
     assert wrist_depth(kept_out).max() < 0.0
     pulled_in, _ = run_stage2(problem, dataclasses.replace(config, collision_mesh=False))
     assert wrist_depth(pulled_in).max() > 0.005
+
+
+def test_hold_grasps_holds_one_point_of_the_part_over_each_contact_interval() -> None:
+    from arthoi_bench.geometry.rotations import apply_transform
+    from arthoi_bench.methods.arthoi.stage2 import ContactTargets, hold_grasps
+
+    n_frames = 12
+    door = np.stack([revolute_transform(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.0]), a)
+                     for a in np.radians(4.0 * np.arange(n_frames))])  # fmt: skip
+    slide = np.stack([np.eye(4)] * n_frames)
+    slide[:, 0, 3] = 0.01 * np.arange(n_frames)
+    transforms = np.stack([door, slide])  # (2, T, 4, 4): the joint's targets lie on part 0, the door
+    handle = np.array([0.8, -0.05, 0.9])  # canonical
+    active = np.zeros(n_frames, bool)
+    active[2:6] = active[8:12] = True
+    frames = np.array([2, 3, 5, 9, 10, 11])  # no target on frames 4 and 8 (the hand was not seen)
+    posed = apply_transform(door[frames], np.broadcast_to(handle, (len(frames), 1, 3)))[:, 0]
+    posed[4] += [0.0, 0.0, 0.3]  # frame 10: a stray lift 30 cm off
+    wrist = 7
+    targets = ContactTargets(frames, np.full(len(frames), wrist), posed, active)
+    parts = np.zeros(len(frames), dtype=np.int64)
+    held = hold_grasps(targets, transforms, parts)
+    np.testing.assert_array_equal(held.frames, np.flatnonzero(active))  # every contact frame has its target
+    assert (held.joints == wrist).all() and held.contact_frames is active
+    expected = apply_transform(door[held.frames], np.broadcast_to(handle, (len(held.frames), 1, 3)))[:, 0]
+    np.testing.assert_allclose(held.targets, expected, atol=1e-12)  # the median outvotes the stray lift
+    # Lifts on the other part (the slide) are outvoted as a whole: the door's points decide.
+    on_slide = hold_grasps(targets, transforms, np.array([0, 0, 1, 0, 0, 0]))
+    np.testing.assert_allclose(on_slide.targets, expected, atol=1e-12)
+    empty = hold_grasps(ContactTargets(frames[:0], frames[:0], posed[:0], active), transforms, parts[:0])
+    assert len(empty.frames) == 0 and empty.targets.shape == (0, 3)

@@ -380,6 +380,12 @@ class ArthoiConfig(StageOptions):
         metadata={"help": "Stage II: L_k pulls the nearest vertex of the joint's hand to each contact "
                   "target, not the joint itself (beyond the paper; docs/arthoi.md)"},
     )  # fmt: skip
+    contact_hold: bool = field(
+        default=False,
+        metadata={"help": "Stage II: per contact interval, each hand joint's targets become one grasp point "
+                  "held in its part's frame, a target on every frame of the interval (beyond the paper; "
+                  "docs/arthoi.md)"},
+    )  # fmt: skip
     lambda_p: float = field(default=1.0, metadata={"help": "Stage II: weight λ_p of the prior loss"})
     lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
     lambda_c: float = field(default=1e5, metadata={"help": "Stage II: weight λ_c of the collision loss"})
@@ -475,6 +481,7 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         collision_signed=config.collision_signed, collision_body=config.collision_body,
         collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m,
         contact_hand_margin_m=config.contact_hand_margin_m, kinematic_surface=config.kinematic_surface,
+        contact_hold=config.contact_hold,
         seed=seed,
     )  # fmt: skip
 

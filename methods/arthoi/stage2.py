@@ -48,6 +48,7 @@ __all__ = [
     "derive_contact_targets",
     "foot_sliding_loss",
     "frame_windows",
+    "hold_grasps",
     "kinematic_loss",
     "kinematic_surface_loss",
     "lift_contacts",
@@ -615,6 +616,11 @@ class Stage2Config:
         metadata={"help": "L_k pulls the nearest vertex of the joint's hand to each target, not the joint "
                   "(needs Stage2Problem.joint_vertices; kinematic_surface_loss)"},
     )  # fmt: skip
+    contact_hold: bool = field(
+        default=False,
+        metadata={"help": "per contact interval, each joint's targets become one grasp point held in its "
+                  "part's frame on every frame of the interval (hold_grasps)"},
+    )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -638,6 +644,59 @@ class ContactTargets:
     contact_frames: np.ndarray
 
 
+def hold_grasps(
+    targets: ContactTargets, part_transforms: np.ndarray, target_parts: np.ndarray
+) -> ContactTargets:
+    """Each joint's targets of a contact interval replaced by one grasp point held in its part's frame.
+
+    A hand that opens a part holds one point of it while the part moves: within a run of contact frames
+    (``targets.contact_frames``), a joint's targets expressed in the frame of the part they lie on are
+    one point up to the lifting's error. Per interval and joint, that point is the coordinate-wise median
+    of the targets taken into the part's canonical frame (the part is the one most of them lie on), and
+    the joint gets it, posed by the part's transform, as its target on *every* frame of the interval:
+    frames where the hand was not seen over the object (it is beside or behind it, or the contact region
+    is empty) get a target too, and one frame's stray lift is outvoted (beyond the paper, which pulls
+    each frame's joint to that frame's lift).
+
+    Args:
+        targets: per-frame targets (:func:`derive_contact_targets`).
+        part_transforms: (K, T, 4, 4) canonical → world transforms of the moving parts.
+        target_parts: (n,) index into ``part_transforms`` of the part each target lies on.
+
+    Returns:
+        The held targets, frames ascending within each interval (intervals and joints in order).
+    """
+    from arthoi_bench.geometry.rotations import apply_transform, invert_transform
+
+    transforms = np.asarray(part_transforms, dtype=np.float64)
+    if transforms.ndim == 3:
+        transforms = transforms[None]
+    parts = np.asarray(target_parts, dtype=np.int64)
+    frames_out, joints_out, targets_out = [], [], []
+    for start, end in contact_intervals(np.asarray(targets.contact_frames, dtype=bool), min_length=1):
+        inside = (targets.frames >= start) & (targets.frames < end)
+        for joint in np.unique(targets.joints[inside]):
+            chosen = inside & (targets.joints == joint)
+            part = int(np.bincount(parts[chosen]).argmax())
+            on_part = chosen & (parts == part)
+            to_part = invert_transform(transforms[part, targets.frames[on_part]])  # world → canonical
+            local = apply_transform(to_part, targets.targets[on_part][:, None])[:, 0]  # (n, 3)
+            grasp = np.median(local, axis=0)
+            span = np.arange(start, end)
+            posed = apply_transform(transforms[part, span], np.broadcast_to(grasp, (len(span), 1, 3)))[:, 0]
+            frames_out.append(span)
+            joints_out.append(np.full(len(span), joint, dtype=np.int64))
+            targets_out.append(posed)
+    if not frames_out:
+        return ContactTargets(
+            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 3)), targets.contact_frames
+        )
+    return ContactTargets(
+        np.concatenate(frames_out), np.concatenate(joints_out), np.concatenate(targets_out),
+        targets.contact_frames,
+    )  # fmt: skip
+
+
 def derive_contact_targets(
     prior_joints: np.ndarray,
     human_masks: np.ndarray,
@@ -654,6 +713,8 @@ def derive_contact_targets(
     lift_from: tuple[np.ndarray, Mapping[int, np.ndarray]] | None = None,
     hand_of: Mapping[int, int] | None = None,
     hand_margin_m: float = 0.0,
+    dynamic_parts: np.ndarray | None = None,
+    hold: bool = False,
 ) -> ContactTargets:
     """Steps 1–4 of the paper's Stage II over a video.
 
@@ -684,6 +745,10 @@ def derive_contact_targets(
             from the joint.
         hand_of: each candidate joint → its hand (any int label); needed when ``hand_margin_m`` > 0.
         hand_margin_m: see :func:`touching_hands`, metres (≤ 0: off).
+        dynamic_parts: (G,) index into ``part_transforms`` of each of ``dynamic_points(t)``'s points (the
+            same order every frame); None: every point is on part 0.
+        hold: per contact interval, each joint's targets become one grasp point held in its part's frame
+            on every frame of the interval (:func:`hold_grasps`), after the filters.
 
     Returns:
         The targets (joints without a dynamic Gaussian nearby, farther than ``max_lift_m`` from it, or of
@@ -695,7 +760,7 @@ def derive_contact_targets(
     if hand_margin_m > 0 and (hand_of is None or any(int(j) not in hand_of for j in candidates)):
         raise ValueError("derive_contact_targets: hand_margin_m needs hand_of for every candidate joint")
     active = contact_frames(part_transforms)
-    frames, joints, targets, lifts = [], [], [], []
+    frames, joints, targets, lifts, parts = [], [], [], [], []
     for t in np.flatnonzero(active):
         region = contact_region(human_masks[t], object_silhouettes[t], object_masks[t])
         if not region.any():
@@ -704,7 +769,14 @@ def derive_contact_targets(
         kept = assign_contact_joints(uv, region, candidates)
         if len(kept) == 0:
             continue
-        lifted, found = lift_contacts(uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m)
+        surface = dynamic_points(int(t))
+        lifted, found = lift_contacts(uv[kept], surface, K, world2cam, k_neighbours, offset_m)
+        on_part = np.zeros(len(kept), dtype=np.int64)
+        if hold and dynamic_parts is not None and found.any():  # the part of the Gaussian each lift is on
+            from scipy.spatial import cKDTree
+
+            _, nearest = cKDTree(surface).query(np.where(found[:, None], lifted, surface[0]))
+            on_part = np.asarray(dynamic_parts, dtype=np.int64)[nearest]
         lift = np.full(len(kept), np.nan)  # read only by the two filters
         if max_lift_m > 0 or hand_margin_m > 0:
             if lift_from is None:
@@ -717,18 +789,23 @@ def derive_contact_targets(
                 ])  # fmt: skip
         if max_lift_m > 0:
             found &= lift <= max_lift_m  # NaN (not found) compares False
-        for j, target, distance in zip(kept[found], lifted[found], lift[found], strict=True):
+        chosen = zip(kept[found], lifted[found], lift[found], on_part[found], strict=True)
+        for j, target, distance, part in chosen:
             frames.append(int(t))
             joints.append(int(j))
             targets.append(target)
             lifts.append(float(distance))
+            parts.append(int(part))
     frames_arr, joints_arr = np.asarray(frames, dtype=np.int64), np.asarray(joints, dtype=np.int64)
     targets_arr = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+    parts_arr = np.asarray(parts, dtype=np.int64)
     if hand_margin_m > 0 and len(frames_arr):
         hands_arr = np.array([hand_of[int(j)] for j in joints_arr], dtype=np.int64)
         keep = touching_hands(frames_arr, hands_arr, np.asarray(lifts), active, hand_margin_m)
         frames_arr, joints_arr, targets_arr = frames_arr[keep], joints_arr[keep], targets_arr[keep]
-    return ContactTargets(frames_arr, joints_arr, targets_arr, active)
+        parts_arr = parts_arr[keep]
+    result = ContactTargets(frames_arr, joints_arr, targets_arr, active)
+    return hold_grasps(result, part_transforms, parts_arr) if hold else result
 
 
 @dataclass(frozen=True)
