@@ -82,6 +82,7 @@ def main() -> None:
             seen, setup, stage1["cloud"], stage1["part"], stage1["transforms"], config.backend,
             max_lift_m=s2.contact_max_lift_m, lift_from_hand=s2.kinematic_surface,
             hand_margin_m=s2.contact_hand_margin_m, hold=s2.contact_hold,
+            hold_weight_m=s2.contact_hold_weight_m,
         )  # fmt: skip
         truth = ground_truth_motion(sample)
         true_joints = motion_joints(truth.body_model, truth.params, truth.constants)

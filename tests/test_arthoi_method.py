@@ -112,9 +112,14 @@ def test_ablations_set_the_intended_flags() -> None:
     assert not stage2_config(ARTHOI.resolve_config(None, {"collision_mesh": "false"}), seed=0).collision_mesh
     # Stage II's rates and the contact-target gate reach Stage2Config.
     options = {"human_lr_pose": "0.004", "human_lr_root": "0.002", "contact_max_lift_m": "0.25"}
-    custom_2 = stage2_config(ARTHOI.resolve_config(None, {**options, "kinematic_surface": "true"}), seed=0)
+    custom_2 = stage2_config(ARTHOI.resolve_config(None, {**options, "kinematic_surface": "false"}), seed=0)
     assert (custom_2.lr_pose, custom_2.lr_root, custom_2.contact_max_lift_m) == (0.004, 0.002, 0.25)
-    assert custom_2.kinematic_surface and not stage2_config(ARTHOI.resolve_config(), seed=0).kinematic_surface
+    # The method holds each contact interval's grasp in the part's frame, pulling the hand's skin there
+    # (measured, docs/arthoi.md); Stage2Config keeps the paper's per-frame joint targets.
+    method_2 = stage2_config(ARTHOI.resolve_config(), seed=0)
+    assert method_2.kinematic_surface and not custom_2.kinematic_surface
+    assert method_2.contact_hold and method_2.contact_hold_weight_m == 0.02
+    assert not (Stage2Config().contact_hold or Stage2Config().kinematic_surface)
     # The method sweeps the windows and weighs L_r^h as a pixel sum over a 1e5-pixel box (measured,
     # docs/arthoi.md); Stage2Config keeps the paper's plain form.
     default_2 = stage2_config(ARTHOI.resolve_config(), seed=0)

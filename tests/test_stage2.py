@@ -691,3 +691,15 @@ def test_hold_grasps_holds_one_point_of_the_part_over_each_contact_interval() ->
     np.testing.assert_allclose(on_slide.targets, expected, atol=1e-12)
     empty = hold_grasps(ContactTargets(frames[:0], frames[:0], posed[:0], active), transforms, parts[:0])
     assert len(empty.frames) == 0 and empty.targets.shape == (0, 3)
+
+
+def test_weighted_median_is_the_median_with_equal_weights_and_follows_heavy_ones() -> None:
+    from arthoi_bench.methods.arthoi.stage2 import weighted_median
+
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(7, 3))
+    np.testing.assert_array_equal(weighted_median(values, np.ones(7)), np.median(values, axis=0))
+    column = np.array([[0.0], [1.0], [10.0]])
+    assert weighted_median(column, np.array([1.0, 1.0, 1.0]))[0] == 1.0
+    assert weighted_median(column, np.array([1.0, 1.0, 10.0]))[0] == 10.0  # one target trusted most
+    assert weighted_median(column, np.array([5.0, 1.0, 1.0]))[0] == 0.0

@@ -293,6 +293,7 @@ def human_contact_targets(
     lift_from_hand: bool = False,
     hand_margin_m: float = 0.0,
     hold: bool = False,
+    hold_weight_m: float = 0.0,
 ) -> ContactTargets:
     """Stage II's contact targets against the object at ``part_transforms`` ((K + 1, T, 4, 4), part 0 I).
 
@@ -301,7 +302,8 @@ def human_contact_targets(
     whose median such distance exceeds the other hand's by more than this loses its targets, metres (≤ 0:
     off; :func:`~arthoi_bench.methods.arthoi.stage2.derive_contact_targets`); ``hold``: each joint's
     targets of a contact interval become one grasp point held in its part's frame
-    (:func:`~arthoi_bench.methods.arthoi.stage2.hold_grasps`).
+    (:func:`~arthoi_bench.methods.arthoi.stage2.hold_grasps`), each weighing 1 / max(lift,
+    ``hold_weight_m``) in its median (≤ 0: equal weights).
     """
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
 
@@ -314,7 +316,7 @@ def human_contact_targets(
         max_lift_m=max_lift_m,
         lift_from=(setup.prior_vertices, setup.joint_vertices) if lift_from_hand else None,
         hand_of=HAND_OF_JOINT, hand_margin_m=hand_margin_m,
-        dynamic_parts=part[part > 0] - 1, hold=hold,  # index into the moving parts' transforms
+        dynamic_parts=part[part > 0] - 1, hold=hold, hold_weight_m=hold_weight_m,  # moving parts' index
     )  # fmt: skip
 
 
@@ -389,7 +391,7 @@ def run_human_stage(
     targets = human_contact_targets(
         sample, setup, cloud, part, transforms, backend, max_lift_m=config.contact_max_lift_m,
         lift_from_hand=config.kinematic_surface, hand_margin_m=config.contact_hand_margin_m,
-        hold=config.contact_hold,
+        hold=config.contact_hold, hold_weight_m=config.contact_hold_weight_m,
     )
     collision = normals = surface = surface_normals = collider = None
     if config.collision_mesh:  # L_c against the mesh; the Gaussian forms below are not used

@@ -249,6 +249,7 @@ def run_joint_stage(
                 sample, human, cloud, part, current_transforms(), config.backend,
                 max_lift_m=config.contact_max_lift_m, lift_from_hand=config.kinematic_surface,
                 hand_margin_m=config.contact_hand_margin_m, hold=config.contact_hold,
+                hold_weight_m=config.contact_hold_weight_m,
             )
             problem = Stage2Problem(
                 body=human.body, prior=sample.pose_prior.params, root_names=human.root_names, targets=targets,

@@ -376,15 +376,20 @@ class ArthoiConfig(StageOptions):
                   "metres (≤ 0: none, as the paper; docs/arthoi.md)"},
     )  # fmt: skip
     kinematic_surface: bool = field(
-        default=False,
+        default=True,
         metadata={"help": "Stage II: L_k pulls the nearest vertex of the joint's hand to each contact "
                   "target, not the joint itself (beyond the paper; docs/arthoi.md)"},
     )  # fmt: skip
     contact_hold: bool = field(
-        default=False,
+        default=True,
         metadata={"help": "Stage II: per contact interval, each hand joint's targets become one grasp point "
                   "held in its part's frame, a target on every frame of the interval (beyond the paper; "
                   "docs/arthoi.md)"},
+    )  # fmt: skip
+    contact_hold_weight_m: float = field(
+        default=0.02,
+        metadata={"help": "Stage II, contact_hold: each target weighs 1 / max(its lift, this) in the grasp "
+                  "point's median, metres (≤ 0: equal weights)"},
     )  # fmt: skip
     lambda_p: float = field(default=1.0, metadata={"help": "Stage II: weight λ_p of the prior loss"})
     lambda_fs: float = field(default=10.0, metadata={"help": "Stage II: weight λ_fs of the foot-slide loss"})
@@ -481,7 +486,7 @@ def stage2_config(config: ArthoiConfig, seed: int) -> Stage2Config:
         collision_signed=config.collision_signed, collision_body=config.collision_body,
         collision_mesh=config.collision_mesh, contact_max_lift_m=config.contact_max_lift_m,
         contact_hand_margin_m=config.contact_hand_margin_m, kinematic_surface=config.kinematic_surface,
-        contact_hold=config.contact_hold,
+        contact_hold=config.contact_hold, contact_hold_weight_m=config.contact_hold_weight_m,
         seed=seed,
     )  # fmt: skip
 

@@ -56,6 +56,7 @@ __all__ = [
     "run_stage2",
     "smoothness_loss",
     "touching_hands",
+    "weighted_median",
 ]
 
 
@@ -621,6 +622,11 @@ class Stage2Config:
         metadata={"help": "per contact interval, each joint's targets become one grasp point held in its "
                   "part's frame on every frame of the interval (hold_grasps)"},
     )  # fmt: skip
+    contact_hold_weight_m: float = field(
+        default=0.0,
+        metadata={"help": "contact_hold: each target weighs 1 / max(lift, this) in the grasp's median, "
+                  "metres (≤ 0: equal weights)"},
+    )  # fmt: skip
     use_Lk: bool = field(default=True, metadata={"help": "use the kinematic loss L_k"})
     use_Ls: bool = field(default=True, metadata={"help": "use the smoothness loss L_s"})
     use_Lr: bool = field(default=True, metadata={"help": "use the human reconstruction loss L_r^h"})
@@ -644,8 +650,31 @@ class ContactTargets:
     contact_frames: np.ndarray
 
 
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Coordinate-wise weighted median: per column, the smallest value whose weight share reaches 1/2.
+
+    Args:
+        values: (n, d) values.
+        weights: (n,) non-negative weights, not all zero.
+
+    Returns:
+        (d,) the medians (with equal weights the lower median of an even count).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    weights = np.asarray(weights, dtype=np.float64)
+    out = np.empty(values.shape[1])
+    for d in range(values.shape[1]):
+        order = np.argsort(values[:, d], kind="stable")
+        share = np.cumsum(weights[order]) / weights.sum()
+        out[d] = values[order[np.searchsorted(share, 0.5)], d]
+    return out
+
+
 def hold_grasps(
-    targets: ContactTargets, part_transforms: np.ndarray, target_parts: np.ndarray
+    targets: ContactTargets,
+    part_transforms: np.ndarray,
+    target_parts: np.ndarray,
+    weights: np.ndarray | None = None,
 ) -> ContactTargets:
     """Each joint's targets of a contact interval replaced by one grasp point held in its part's frame.
 
@@ -662,6 +691,7 @@ def hold_grasps(
         targets: per-frame targets (:func:`derive_contact_targets`).
         part_transforms: (K, T, 4, 4) canonical → world transforms of the moving parts.
         target_parts: (n,) index into ``part_transforms`` of the part each target lies on.
+        weights: (n,) weight of each target in the median (None: equal weights, ``np.median``).
 
     Returns:
         The held targets, frames ascending within each interval (intervals and joints in order).
@@ -681,7 +711,10 @@ def hold_grasps(
             on_part = chosen & (parts == part)
             to_part = invert_transform(transforms[part, targets.frames[on_part]])  # world → canonical
             local = apply_transform(to_part, targets.targets[on_part][:, None])[:, 0]  # (n, 3)
-            grasp = np.median(local, axis=0)
+            if weights is None:
+                grasp = np.median(local, axis=0)
+            else:
+                grasp = weighted_median(local, np.asarray(weights, dtype=np.float64)[on_part])
             span = np.arange(start, end)
             posed = apply_transform(transforms[part, span], np.broadcast_to(grasp, (len(span), 1, 3)))[:, 0]
             frames_out.append(span)
@@ -715,6 +748,7 @@ def derive_contact_targets(
     hand_margin_m: float = 0.0,
     dynamic_parts: np.ndarray | None = None,
     hold: bool = False,
+    hold_weight_m: float = 0.0,
 ) -> ContactTargets:
     """Steps 1–4 of the paper's Stage II over a video.
 
@@ -749,6 +783,8 @@ def derive_contact_targets(
             same order every frame); None: every point is on part 0.
         hold: per contact interval, each joint's targets become one grasp point held in its part's frame
             on every frame of the interval (:func:`hold_grasps`), after the filters.
+        hold_weight_m: with ``hold``, each target weighs 1 / max(lift, this) in the grasp's median (the
+            lift as the filters measure it), metres (≤ 0: equal weights).
 
     Returns:
         The targets (joints without a dynamic Gaussian nearby, farther than ``max_lift_m`` from it, or of
@@ -777,8 +813,8 @@ def derive_contact_targets(
 
             _, nearest = cKDTree(surface).query(np.where(found[:, None], lifted, surface[0]))
             on_part = np.asarray(dynamic_parts, dtype=np.int64)[nearest]
-        lift = np.full(len(kept), np.nan)  # read only by the two filters
-        if max_lift_m > 0 or hand_margin_m > 0:
+        lift = np.full(len(kept), np.nan)  # read only by the two filters and the hold's weights
+        if max_lift_m > 0 or hand_margin_m > 0 or (hold and hold_weight_m > 0):
             if lift_from is None:
                 lift = np.linalg.norm(lifted - prior_joints[t, kept], axis=1)
             else:
@@ -798,14 +834,18 @@ def derive_contact_targets(
             parts.append(int(part))
     frames_arr, joints_arr = np.asarray(frames, dtype=np.int64), np.asarray(joints, dtype=np.int64)
     targets_arr = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
-    parts_arr = np.asarray(parts, dtype=np.int64)
+    parts_arr, lifts_arr = np.asarray(parts, dtype=np.int64), np.asarray(lifts, dtype=np.float64)
     if hand_margin_m > 0 and len(frames_arr):
         hands_arr = np.array([hand_of[int(j)] for j in joints_arr], dtype=np.int64)
-        keep = touching_hands(frames_arr, hands_arr, np.asarray(lifts), active, hand_margin_m)
+        keep = touching_hands(frames_arr, hands_arr, lifts_arr, active, hand_margin_m)
         frames_arr, joints_arr, targets_arr = frames_arr[keep], joints_arr[keep], targets_arr[keep]
-        parts_arr = parts_arr[keep]
+        parts_arr, lifts_arr = parts_arr[keep], lifts_arr[keep]
     result = ContactTargets(frames_arr, joints_arr, targets_arr, active)
-    return hold_grasps(result, part_transforms, parts_arr) if hold else result
+    if not hold:
+        return result
+    # A target the prior's hand is near counts more in the grasp: 1 / max(lift, hold_weight_m).
+    weights = 1.0 / np.maximum(lifts_arr, hold_weight_m) if hold_weight_m > 0 else None
+    return hold_grasps(result, part_transforms, parts_arr, weights)
 
 
 @dataclass(frozen=True)
