@@ -10,7 +10,9 @@ frames jointly. This module holds its parts, each a function with its own test:
 3. :func:`assign_contact_joints`: prior hand joints whose projection falls in the region with enough
    confidence;
 4. :func:`lift_contacts`: each kept joint's 2D position lifted to the nearest-to-camera *dynamic* Gaussian
-   among its K image-space neighbours, nudged toward the camera → the target K_j(t);
+   among its K image-space neighbours, nudged toward the camera → the target K_j(t); with
+   ``contact_hold`` (beyond the paper), :func:`hold_grasps` then gives each joint one grasp point per
+   contact interval, held in its part's frame on every frame of the interval;
 5. the losses: :func:`kinematic_loss` (L_k), :func:`prior_loss` (L_p), :func:`foot_sliding_loss`
    (L_fs, over the intervals of :func:`contact_intervals`), :func:`smoothness_loss` (L_s),
    :func:`collision_loss` (L_c, the paper's hinge; by default Stage II replaces it with the mesh term of
