@@ -11,7 +11,7 @@ body), ``signed-body`` (both). Any ``-o key=value`` applies to Stage I and every
 one Stage I: give each set of Stage I options its own ``--cache``).
 
     python benchmarks/stage2_variants.py --data-root DATA --dataset synth-hoi --cache /tmp/stage1-cache \\
-        --variants prior,mesh,unsigned
+        --variants prior,mesh,unsigned [--seed S] [-o contact_hold=false]
 
 Prints one line per sample and variant, then the means over the samples (contact %, penetration %, foot
 sliding cm), and writes ``<cache>/variants.json``.
@@ -90,6 +90,7 @@ def main() -> None:
     parser.add_argument("--samples", default=None, help="comma-separated sample ids (default: all)")
     parser.add_argument("--cache", required=True, help="folder for the cached Stage I results")
     parser.add_argument("--variants", default="prior,mesh,unsigned", help=f"comma-separated of {VARIANTS}")
+    parser.add_argument("--seed", type=int, default=0, help="the method's seed (`arthoi-bench run --seed`)")
     parser.add_argument("-o", dest="overrides", action="append", default=[], help="arthoi option KEY=VALUE")
     args = parser.parse_args()
     variants = args.variants.split(",")
@@ -104,7 +105,7 @@ def main() -> None:
     table: dict[str, dict[str, dict[str, float | None]]] = {v: {} for v in variants}
     for sample_id in ids:
         sample = dataset.get(sample_id)
-        stage1 = cached_stage1(cache, sample, 0, config)
+        stage1 = cached_stage1(cache, sample, args.seed, config)
         for variant in variants:
             if variant == "prior":
                 prior = sample.pose_prior
