@@ -120,6 +120,11 @@ class RunScores:
         return {int(e["version"]): e for e in self.metrics.values() if e.get("metric") == metric}
 
     @property
+    def is_reference(self) -> bool:
+        """True for a run of a method of kind ``reference`` (the ground truth replayed, not a method)."""
+        return self.run.get("method_kind") == "reference"
+
+    @property
     def sort_key(self) -> tuple[str, ...]:
         """Deterministic row order: dataset, data seed, method, ablation, run id (then the path, for ties)."""
         run = self.run
@@ -360,8 +365,7 @@ def build_metric_table(
         UserError: no run found, or a column would mix metric versions.
     """
     runs = sorted(  # references (the ground truth replayed) after the methods they are read against
-        (load_run_scores(p) for p in find_run_dirs(run_dirs)),
-        key=lambda r: (r.run.get("method_kind") == "reference", r.sort_key),
+        (load_run_scores(p) for p in find_run_dirs(run_dirs)), key=lambda r: (r.is_reference, r.sort_key)
     )
     metric_names = list(dict.fromkeys(spec.metric for spec in columns))
     versions = choose_versions(runs, metric_names, metric_versions)
@@ -385,10 +389,9 @@ def build_metric_table(
         for spec in specs:
             seeds_cells = [(r.run.get("seed"), _cell(r, spec, versions.get(spec.metric))) for r in group]
             cells[spec.column.key] = _pooled_cell(seeds_cells)
-        reference = info.get("method_kind") == "reference"  # the ground truth replayed: no best values
-        rows.append(Row(
-            labels, cells, measured=True, source=REFERENCE_SOURCE if reference else "measured",
-            markers=("dag",) if uses else (), ranked=not reference,
+        rows.append(Row(  # a reference (the ground truth replayed) takes no best value
+            labels, cells, measured=True, source=REFERENCE_SOURCE if run.is_reference else "measured",
+            markers=("dag",) if uses else (), ranked=not run.is_reference,
         ))  # fmt: skip
     rows = _disambiguate(rows, [group[0] for group in groups])
     if paper is not None:
@@ -411,7 +414,7 @@ def build_metric_table(
             "Rows '(seeds …)': runs that differ only in the method seed, pooled: the mean over the seeds of "
             "each run's value, ± the population std over the seeds (not over the samples)."
         )
-    references = sorted({str(r.run["method"]) for r in runs if r.run.get("method_kind") == "reference"})
+    references = sorted({str(r.run["method"]) for r in runs if r.is_reference})
     if references:
         all_notes.append(
             f"{', '.join(references)}: a reference, not a method (the samples' ground truth replayed and "

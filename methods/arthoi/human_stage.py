@@ -123,8 +123,13 @@ def _object_views(
     part_transforms: np.ndarray,
     sample: Sample,
     backend: str,
-) -> tuple[np.ndarray, Callable[[int], np.ndarray]]:
-    """Per-frame silhouettes (T, H, W) of the reconstructed object and t ↦ its moving Gaussians' centres."""
+) -> tuple[np.ndarray, Callable[[int], np.ndarray], np.ndarray]:
+    """The reconstructed object per frame, as Stage II's contact targets read it.
+
+    Returns:
+        Silhouettes (T, H, W) bool; t ↦ the moving Gaussians' centres (G, 3), world metres; and (G,) the
+        index into the moving parts' transforms (part − 1) of each of those Gaussians, in the same order.
+    """
     import torch
 
     from arthoi_bench.methods.arthoi.object_gaussians import posed_means
@@ -150,10 +155,12 @@ def _object_views(
             )  # fmt: skip
             silhouettes[t] = out.alpha.numpy() > 0.5
 
-    def dynamic_points(t: int) -> np.ndarray:
-        return posed_means(cloud.means, part_of_gaussian, moving[:, t])[part_of_gaussian > 0]
+    moving_gaussians = part_of_gaussian > 0
 
-    return silhouettes, dynamic_points
+    def dynamic_points(t: int) -> np.ndarray:
+        return posed_means(cloud.means, part_of_gaussian, moving[:, t])[moving_gaussians]
+
+    return silhouettes, dynamic_points, part_of_gaussian[moving_gaussians] - 1
 
 
 @dataclass(frozen=True)
@@ -308,7 +315,9 @@ def human_contact_targets(
     from arthoi_bench.methods.arthoi.stage2 import derive_contact_targets
 
     part = np.asarray(part_of_gaussian, dtype=np.int64)
-    silhouettes, dynamic_points = _object_views(cloud, part, np.asarray(part_transforms), sample, backend)
+    silhouettes, dynamic_points, dynamic_parts = _object_views(
+        cloud, part, np.asarray(part_transforms), sample, backend
+    )
     camera = sample.camera
     return derive_contact_targets(
         setup.prior_joints, sample.masks.human, sample.masks.object, silhouettes, dynamic_points,
@@ -316,7 +325,7 @@ def human_contact_targets(
         max_lift_m=max_lift_m,
         lift_from=(setup.prior_vertices, setup.joint_vertices) if lift_from_hand else None,
         hand_of=HAND_OF_JOINT, hand_margin_m=hand_margin_m,
-        dynamic_parts=part[part > 0] - 1, hold=hold, hold_weight_m=hold_weight_m,  # moving parts' index
+        dynamic_parts=dynamic_parts, hold=hold, hold_weight_m=hold_weight_m,
     )  # fmt: skip
 
 

@@ -54,6 +54,7 @@ __all__ = [
     "kinematic_loss",
     "kinematic_surface_loss",
     "lift_contacts",
+    "lift_contacts_indexed",
     "prior_loss",
     "run_stage2",
     "smoothness_loss",
@@ -211,19 +212,39 @@ def lift_contacts(
     Returns:
         (n, 3) world targets (NaN where no Gaussian is near) and (n,) bool found.
     """
+    targets, chosen = lift_contacts_indexed(points_uv, gaussians_world, K, world2cam, k_neighbours, offset_m,
+                                            max_px)  # fmt: skip
+    return targets, chosen >= 0
+
+
+def lift_contacts_indexed(
+    points_uv: np.ndarray,
+    gaussians_world: np.ndarray,
+    K: np.ndarray,
+    world2cam: np.ndarray,
+    k_neighbours: int = 8,
+    offset_m: float = 0.01,
+    max_px: float = 6.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lift_contacts` with the index of the Gaussian each target was lifted to.
+
+    Returns:
+        (n, 3) world targets (NaN where no Gaussian is near) and (n,) int index into ``gaussians_world``
+        of each target's Gaussian (−1 where none).
+    """
     from scipy.spatial import cKDTree
 
     points_uv = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
     targets = np.full((len(points_uv), 3), np.nan)
-    found = np.zeros(len(points_uv), dtype=bool)
+    chosen = np.full(len(points_uv), -1, dtype=np.int64)
     gaussians_world = np.asarray(gaussians_world, dtype=np.float64)
     if len(points_uv) == 0 or len(gaussians_world) == 0:
-        return targets, found
+        return targets, chosen
     uv, depth = project_points(gaussians_world, K, world2cam)
     in_front = depth > 0
     index = np.flatnonzero(in_front)
     if len(index) == 0:
-        return targets, found
+        return targets, chosen
     k = min(k_neighbours, len(index))
     distance, nearest = cKDTree(uv[index]).query(points_uv, k=k, distance_upper_bound=max_px)
     distance, nearest = distance.reshape(len(points_uv), k), nearest.reshape(len(points_uv), k)
@@ -234,11 +255,10 @@ def lift_contacts(
         if not ok.any():
             continue
         near = index[nearest[i, ok]]
-        chosen = near[np.argmin(depth[near])]
-        ray = centre - gaussians_world[chosen]
-        targets[i] = gaussians_world[chosen] + offset_m * ray / np.linalg.norm(ray)
-        found[i] = True
-    return targets, found
+        chosen[i] = near[np.argmin(depth[near])]
+        ray = centre - gaussians_world[chosen[i]]
+        targets[i] = gaussians_world[chosen[i]] + offset_m * ray / np.linalg.norm(ray)
+    return targets, chosen
 
 
 def touching_hands(
@@ -704,6 +724,7 @@ def hold_grasps(
     if transforms.ndim == 3:
         transforms = transforms[None]
     parts = np.asarray(target_parts, dtype=np.int64)
+    weights = None if weights is None else np.asarray(weights, dtype=np.float64)
     frames_out, joints_out, targets_out = [], [], []
     for start, end in contact_intervals(np.asarray(targets.contact_frames, dtype=bool), min_length=1):
         inside = (targets.frames >= start) & (targets.frames < end)
@@ -713,10 +734,7 @@ def hold_grasps(
             on_part = chosen & (parts == part)
             to_part = invert_transform(transforms[part, targets.frames[on_part]])  # world → canonical
             local = apply_transform(to_part, targets.targets[on_part][:, None])[:, 0]  # (n, 3)
-            if weights is None:
-                grasp = np.median(local, axis=0)
-            else:
-                grasp = weighted_median(local, np.asarray(weights, dtype=np.float64)[on_part])
+            grasp = np.median(local, axis=0) if weights is None else weighted_median(local, weights[on_part])
             span = np.arange(start, end)
             posed = apply_transform(transforms[part, span], np.broadcast_to(grasp, (len(span), 1, 3)))[:, 0]
             frames_out.append(span)
@@ -807,14 +825,13 @@ def derive_contact_targets(
         kept = assign_contact_joints(uv, region, candidates)
         if len(kept) == 0:
             continue
-        surface = dynamic_points(int(t))
-        lifted, found = lift_contacts(uv[kept], surface, K, world2cam, k_neighbours, offset_m)
-        on_part = np.zeros(len(kept), dtype=np.int64)
-        if hold and dynamic_parts is not None and found.any():  # the part of the Gaussian each lift is on
-            from scipy.spatial import cKDTree
-
-            _, nearest = cKDTree(surface).query(np.where(found[:, None], lifted, surface[0]))
-            on_part = np.asarray(dynamic_parts, dtype=np.int64)[nearest]
+        lifted, gaussian = lift_contacts_indexed(
+            uv[kept], dynamic_points(int(t)), K, world2cam, k_neighbours, offset_m
+        )
+        found = gaussian >= 0
+        on_part = np.zeros(len(kept), dtype=np.int64)  # the part of the Gaussian each target is lifted to
+        if dynamic_parts is not None:
+            on_part[found] = np.asarray(dynamic_parts, dtype=np.int64)[gaussian[found]]
         lift = np.full(len(kept), np.nan)  # read only by the two filters and the hold's weights
         if max_lift_m > 0 or hand_margin_m > 0 or (hold and hold_weight_m > 0):
             if lift_from is None:
